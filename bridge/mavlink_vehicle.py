@@ -1,0 +1,806 @@
+"""One simulated vehicle's MAVLink endpoint: a state machine with no sockets and no clock.
+
+The simulator feeds it received datagrams (:meth:`MavlinkVehicle.receive_bytes`), the true state
+(:meth:`MavlinkVehicle.update`, :meth:`MavlinkVehicle.telemetry`) and the simulated time in integer
+microseconds; it answers with encoded packets (:meth:`MavlinkVehicle.take_outgoing`) and with the
+setpoint the autopilot should track (:attr:`MavlinkVehicle.setpoint`) and whether the motors are
+armed. One MAVLink system per vehicle, component 1 (``MAV_COMP_ID_AUTOPILOT1``).
+
+Flavours
+--------
+``px4``: PX4 heartbeat encoding (``MAV_AUTOPILOT_PX4``, custom mode ``main << 16 | sub << 24``).
+OFFBOARD is accepted only after setpoints have streamed for more than 1 s (gaps under 0.5 s);
+when they stop for more than 0.5 s in OFFBOARD the vehicle holds (AUTO LOITER) and lands after
+``failsafe_land_after_s``, announcing both in STATUSTEXT.
+``encircle``: the PX4 protocol, but a vehicle that starts airborne starts armed and
+offboard-ready (the 1 s stream precondition is waived for its first OFFBOARD).
+``ardupilot``: ``MAV_AUTOPILOT_ARDUPILOTMEGA``, copter mode numbers (GUIDED 4, LAND 9); setpoints
+only after take-off (NAV_TAKEOFF), velocity setpoints time out after 3 s, telemetry only when
+requested (``MAV_CMD_SET_MESSAGE_INTERVAL``).
+
+Frames: NED lives only in the packets. The endpoint converts with ``mission.frames``; the vehicle's
+LOCAL_NED origin is ``local_origin_enu`` in the world frame (the world origin unless the vehicle
+emulates an external autopilot whose origin is its own home).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
+
+from mission import frames
+from mission.fleet import FloatArray
+from mission.link_protocol import (
+    BARRIER_NAME,
+    VEHICLE_COMPONENT_ID,
+    CopterMode,
+    Px4AutoSubMode,
+    Px4MainMode,
+    TypeMask,
+    px4_custom_mode,
+    signing_timestamp,
+)
+
+US = 1_000_000
+OFFBOARD_STREAM_MIN_US = 1_000_000  # PX4: setpoints must stream over 1 s before OFFBOARD
+OFFBOARD_LOSS_US = 500_000  # PX4 COM_OF_LOSS_T default
+STREAM_GAP_US = 500_000  # a gap longer than this restarts the stream (needs > 2 Hz)
+ARDUPILOT_VEL_TIMEOUT_US = 3_000_000  # ArduPilot GUIDED: velocity setpoints stop after 3 s
+LANDED_Z_M = 0.05
+LAND_SPEED_MPS = 0.7
+DISARM_AFTER_LANDING_US = 1_000_000
+DEFAULT_TAKEOFF_ALT_M = 2.5
+PX4_FORCE_MAGIC = 21196
+
+# Commanding messages: when signing is on, these are rejected unless correctly signed.
+_HARMLESS_UNSIGNED = frozenset(
+    {mavlink2.MAVLINK_MSG_ID_HEARTBEAT, mavlink2.MAVLINK_MSG_ID_RADIO_STATUS}
+)
+
+
+class Behaviour(Enum):
+    """What the simulated autopilot does, independent of the flavour's mode numbers."""
+
+    IDLE = "idle"  # disarmed (motors off)
+    HOLD = "hold"  # hold a captured position and yaw
+    OFFBOARD = "offboard"  # track external setpoints (PX4 OFFBOARD / ArduPilot GUIDED)
+    TAKEOFF = "takeoff"  # climb to the take-off altitude above the current spot
+    LAND = "land"  # descend at LAND_SPEED_MPS, disarm on the ground
+
+
+@dataclass
+class ActiveSetpoint:
+    """The setpoint handed to the autopilot, world frame ENU (``None`` = field not used).
+
+    Attributes
+    ----------
+    pos_enu, vel_enu, acc_enu : ndarray (3,) or None
+        Position [m], velocity [m/s], acceleration [m/s^2].
+    yaw_rad : float
+        Yaw from East, counter-clockwise [rad].
+    """
+
+    pos_enu: FloatArray | None
+    vel_enu: FloatArray | None
+    acc_enu: FloatArray | None
+    yaw_rad: float
+
+
+@dataclass
+class EndpointStats:
+    """Per-vehicle counters."""
+
+    packets_in: int = 0
+    packets_out: int = 0
+    junk: int = 0  # undecodable bytes (bad CRC, bad length, unknown framing)
+    rejected_unsigned: int = 0  # commanding packets dropped by signing (unsigned or bad signature)
+    rejected_setpoints: int = 0  # NaN in an enabled field, unsupported mask or frame
+    commands: int = 0
+    commands_unsupported: int = 0
+
+
+class _Sink:
+    """File-like object collecting pymavlink's encoded packets."""
+
+    def __init__(self) -> None:
+        self.packets: list[bytes] = []
+
+    def write(self, data: bytes) -> None:
+        self.packets.append(bytes(data))
+
+
+def _stream_defaults(flavour: str, period_us: int) -> dict[int, int]:
+    """Default message intervals [us] (0 = not streamed) for a flavour."""
+    if flavour == "ardupilot":
+        return {mavlink2.MAVLINK_MSG_ID_HEARTBEAT: US}
+    return {
+        mavlink2.MAVLINK_MSG_ID_HEARTBEAT: US,
+        mavlink2.MAVLINK_MSG_ID_SYS_STATUS: US,
+        mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: US,
+        mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED: period_us,
+        mavlink2.MAVLINK_MSG_ID_ATTITUDE: period_us,
+        mavlink2.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: max(period_us, 100_000),
+        mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: max(period_us, 200_000),
+        mavlink2.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: max(period_us, 200_000),
+        mavlink2.MAVLINK_MSG_ID_HOME_POSITION: 5 * US,
+    }
+
+
+STREAMABLE = frozenset(
+    {
+        mavlink2.MAVLINK_MSG_ID_HEARTBEAT,
+        mavlink2.MAVLINK_MSG_ID_SYS_STATUS,
+        mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+        mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+        mavlink2.MAVLINK_MSG_ID_ATTITUDE,
+        mavlink2.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+        mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+        mavlink2.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
+        mavlink2.MAVLINK_MSG_ID_HOME_POSITION,
+    }
+)
+
+
+@dataclass
+class _Setpoint:
+    """A received setpoint in the vehicle's local NED (None = masked)."""
+
+    pos_ned: FloatArray | None
+    vel_ned: FloatArray | None
+    acc_ned: FloatArray | None
+    yaw_ned: float | None
+    type_mask: int
+    received_us: int
+
+
+@dataclass
+class _Params:
+    values: dict[str, float] = field(default_factory=dict)
+
+
+class MavlinkVehicle:
+    """MAVLink endpoint of one simulated vehicle (no sockets, simulated time in microseconds).
+
+    Parameters
+    ----------
+    sysid : int
+        MAVLink system id, 1..254.
+    flavour : {"encircle", "px4", "ardupilot"}
+        Protocol personality (see the module docstring).
+    state0_enu : array_like, shape (12,)
+        Initial true state (fleet layout, ENU).
+    airborne : bool
+        True: starts armed, holding its position; False: disarmed on the ground.
+    mission_period_s : float
+        Tick period; per-tick telemetry (LOCAL_POSITION_NED, ATTITUDE) uses it as interval.
+    home : GeodeticReference
+        Geodetic position of the world origin (for GLOBAL_POSITION_INT).
+    local_origin_enu : array_like (3,), optional
+        World position of this vehicle's LOCAL_NED origin [m]; default the world origin.
+    signing_key : bytes, optional
+        32-byte MAVLink 2 signing key; when given, outgoing packets are signed and unsigned or
+        badly signed commanding packets are rejected.
+    failsafe_land_after_s : float
+        Time in the offboard-loss hold before the vehicle lands [s].
+    max_speed_mps : float
+        Reported as a parameter.
+    """
+
+    def __init__(
+        self,
+        sysid: int,
+        flavour: str,
+        state0_enu: FloatArray,
+        airborne: bool,
+        mission_period_s: float,
+        home: frames.GeodeticReference,
+        local_origin_enu: FloatArray | None = None,
+        signing_key: bytes | None = None,
+        failsafe_land_after_s: float = 10.0,
+        max_speed_mps: float = 18.0,
+    ) -> None:
+        if not 1 <= sysid <= 254:
+            raise ValueError(f"sysid must be in 1..254, got {sysid}")
+        if flavour not in ("encircle", "px4", "ardupilot"):
+            raise ValueError(f"flavour must be encircle, px4 or ardupilot, got {flavour!r}")
+        self.sysid = sysid
+        self.flavour = flavour
+        self.home = home
+        self.period_us = round(mission_period_s * US)
+        self.failsafe_land_after_us = round(failsafe_land_after_s * US)
+        self.local_origin_enu = (
+            np.zeros(3) if local_origin_enu is None else np.asarray(local_origin_enu, float)
+        )
+        self.stats = EndpointStats()
+        self._sink = _Sink()
+        self.mav = mavlink2.MAVLink(self._sink, srcSystem=sysid, srcComponent=VEHICLE_COMPONENT_ID)
+        self.mav.robust_parsing = True
+        self._signed = signing_key is not None
+        if signing_key is not None:
+            if len(signing_key) != 32:
+                raise ValueError("signing_key must be 32 bytes")
+            self.mav.signing.secret_key = signing_key
+            self.mav.signing.sign_outgoing = True
+            self.mav.signing.link_id = 0
+            self.mav.signing.timestamp = signing_timestamp(0.0)
+            self.mav.signing.allow_unsigned_callback = self._allow_unsigned
+        self.intervals_us = _stream_defaults(flavour, self.period_us)
+        self._next_due_us: dict[int, int] = {}
+        self._state = np.asarray(state0_enu, dtype=np.float64).copy()
+        self._now_us = 0
+        self.armed = bool(airborne)
+        self.behaviour = Behaviour.HOLD if airborne else Behaviour.IDLE
+        self._hold_pos = self._state[0:3].copy()
+        self._hold_yaw = float(self._state[8])
+        self._offboard_ready_waiver = airborne and flavour == "encircle"
+        self._ardupilot_flying = airborne
+        self._takeoff_alt_enu_z = 0.0
+        self._land_z = 0.0
+        self._landed_since_us: int | None = None
+        self._stream_start_us: int | None = None
+        self._setpoint: _Setpoint | None = None
+        self._failsafe_since_us: int | None = None
+        self._px4_main = Px4MainMode.AUTO
+        self._px4_sub = Px4AutoSubMode.LOITER
+        self._copter = CopterMode.LOITER if airborne else CopterMode.STABILIZE
+        if flavour == "ardupilot" and airborne:
+            self._copter = CopterMode.GUIDED
+            self.behaviour = Behaviour.OFFBOARD
+        self.barriers_received: list[int] = []
+        self.peer_sysid: int | None = None
+        self.params = _Params(self._default_params(max_speed_mps))
+        self.pending_statustext: list[str] = []
+        self.on_tick_hook: Callable[[int], None] | None = None
+
+    # ----------------------------------------------------------------- parameters, signing
+    def _default_params(self, max_speed_mps: float) -> dict[str, float]:
+        if self.flavour == "ardupilot":
+            return {
+                "SYSID_THISMAV": float(self.sysid),
+                "WPNAV_SPEED": max_speed_mps * 100.0,
+                "GUID_TIMEOUT": 3.0,
+                "PILOT_TKOFF_ALT": DEFAULT_TAKEOFF_ALT_M * 100.0,
+            }
+        return {
+            "MAV_SYS_ID": float(self.sysid),
+            "COM_OF_LOSS_T": OFFBOARD_LOSS_US / US,
+            "COM_OBL_RC_ACT": 0.0,
+            "MPC_XY_VEL_MAX": max_speed_mps,
+            "MIS_TAKEOFF_ALT": DEFAULT_TAKEOFF_ALT_M,
+        }
+
+    def _allow_unsigned(self, _mav: object, msg_id: int) -> bool:
+        ok = msg_id in _HARMLESS_UNSIGNED
+        if not ok:
+            self.stats.rejected_unsigned += 1
+        return ok
+
+    # ----------------------------------------------------------------- modes
+    @property
+    def custom_mode(self) -> int:
+        """``HEARTBEAT.custom_mode`` in this flavour's encoding."""
+        if self.flavour == "ardupilot":
+            return int(self._copter)
+        return px4_custom_mode(self._px4_main, self._px4_sub)
+
+    @property
+    def mode_name(self) -> str:
+        """Human-readable mode (PX4 main/sub or ArduPilot copter mode)."""
+        if self.flavour == "ardupilot":
+            return self._copter.name
+        if self._px4_main == Px4MainMode.AUTO:
+            return f"AUTO_{self._px4_sub.name}"
+        return self._px4_main.name
+
+    @property
+    def landed(self) -> bool:
+        return bool(self._state[2] - self.local_origin_enu[2] < LANDED_Z_M + 1e-9) and (
+            abs(self._state[5]) < 0.2
+        )
+
+    def _set_px4(self, main: Px4MainMode, sub: Px4AutoSubMode = Px4AutoSubMode.NONE) -> None:
+        self._px4_main, self._px4_sub = main, sub
+
+    def _enter_hold(self) -> None:
+        self._hold_pos = self._state[0:3].copy()
+        self._hold_yaw = float(self._state[8])
+        self.behaviour = Behaviour.HOLD if self.armed else Behaviour.IDLE
+
+    def _enter_land(self) -> None:
+        self._hold_pos = self._state[0:3].copy()
+        self._hold_yaw = float(self._state[8])
+        self._land_z = float(self._state[2])
+        self.behaviour = Behaviour.LAND if self.armed else Behaviour.IDLE
+        if self.flavour == "ardupilot":
+            self._copter = CopterMode.LAND
+        else:
+            self._set_px4(Px4MainMode.AUTO, Px4AutoSubMode.LAND)
+
+    def _statustext(self, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
+        self.pending_statustext.append(text)
+        self._send(mavlink2.MAVLink_statustext_message(severity, text.encode()[:50]))
+
+    # ----------------------------------------------------------------- I/O
+    def _send(self, msg: mavlink2.MAVLink_message) -> None:
+        if self._signed:
+            self.mav.signing.timestamp = max(
+                self.mav.signing.timestamp, signing_timestamp(self._now_us / US)
+            )
+        self.mav.send(msg)
+        self.stats.packets_out += 1
+
+    def take_outgoing(self) -> list[bytes]:
+        """Encoded packets produced since the last call, in order."""
+        out, self._sink.packets = self._sink.packets, []
+        return out
+
+    def receive_bytes(self, data: bytes, now_us: int) -> list[mavlink2.MAVLink_message]:
+        """Parse one datagram and handle every message in it; return the messages accepted."""
+        self._now_us = now_us
+        try:
+            msgs = self.mav.parse_buffer(data) or []
+        except mavlink2.MAVError:
+            self.stats.junk += 1
+            return []
+        accepted: list[mavlink2.MAVLink_message] = []
+        for msg in msgs:
+            if msg.get_type() == "BAD_DATA":
+                if "signature" not in str(getattr(msg, "reason", "")):
+                    self.stats.junk += 1
+                continue
+            self.stats.packets_in += 1
+            accepted.append(msg)
+            self.handle(msg, now_us)
+        return accepted
+
+    # ----------------------------------------------------------------- message handling
+    def handle(self, msg: mavlink2.MAVLink_message, now_us: int) -> None:
+        """Act on one decoded message received at simulated time ``now_us``."""
+        self._now_us = now_us
+        kind = msg.get_type()
+        target = getattr(msg, "target_system", None)
+        if target not in (None, 0, self.sysid):
+            return
+        if kind == "HEARTBEAT":
+            self.peer_sysid = msg.get_srcSystem()
+        elif kind == "NAMED_VALUE_INT" and msg.name.rstrip("\x00") == BARRIER_NAME:
+            self.barriers_received.append(int(msg.value))
+        elif kind == "COMMAND_LONG":
+            self._command(
+                msg.command, [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5,
+                              msg.param6, msg.param7], msg,
+            )  # fmt: skip
+        elif kind == "COMMAND_INT":
+            self._command(
+                msg.command, [msg.param1, msg.param2, msg.param3, msg.param4, msg.x * 1e-7,
+                              msg.y * 1e-7, msg.z], msg,
+            )  # fmt: skip
+        elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+            self._setpoint_msg(msg, now_us)
+        elif kind == "PARAM_REQUEST_LIST":
+            for idx in range(len(self.params.values)):
+                self._param_value(idx)
+        elif kind == "PARAM_REQUEST_READ":
+            names = list(self.params.values)
+            pid = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else ""
+            if 0 <= msg.param_index < len(names):
+                self._param_value(msg.param_index)
+            elif pid in self.params.values:
+                self._param_value(names.index(pid))
+        elif kind == "PARAM_SET":
+            pid = msg.param_id.rstrip("\x00")
+            if pid in self.params.values and math.isfinite(msg.param_value):
+                self.params.values[pid] = float(msg.param_value)
+                self._param_value(list(self.params.values).index(pid))
+        elif kind == "MISSION_REQUEST_LIST":
+            self._send(
+                mavlink2.MAVLink_mission_count_message(
+                    msg.get_srcSystem(), msg.get_srcComponent(), 0, msg.mission_type
+                )
+            )
+        elif kind == "TIMESYNC" and msg.tc1 == 0:
+            self._send(mavlink2.MAVLink_timesync_message(now_us * 1000, msg.ts1))
+
+    def _param_value(self, idx: int) -> None:
+        names = list(self.params.values)
+        name = names[idx]
+        self._send(
+            mavlink2.MAVLink_param_value_message(
+                name.encode(), self.params.values[name], mavlink2.MAV_PARAM_TYPE_REAL32,
+                len(names), idx,
+            )
+        )  # fmt: skip
+
+    def _ack(self, msg: mavlink2.MAVLink_message, command: int, result: int) -> None:
+        self._send(
+            mavlink2.MAVLink_command_ack_message(
+                command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+            )
+        )
+
+    def _command(self, command: int, p: list[float], msg: mavlink2.MAVLink_message) -> None:
+        self.stats.commands += 1
+        result = mavlink2.MAV_RESULT_UNSUPPORTED
+        if command == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
+            result = self._cmd_arm(p[0] > 0.5, int(p[1]) == PX4_FORCE_MAGIC)
+        elif command == mavlink2.MAV_CMD_DO_SET_MODE:
+            result = self._cmd_set_mode(p[0], p[1], p[2])
+        elif command == mavlink2.MAV_CMD_NAV_TAKEOFF:
+            result = self._cmd_takeoff(p[6])
+        elif command == mavlink2.MAV_CMD_NAV_LAND:
+            if self.armed and not self.landed:
+                self._enter_land()
+                result = mavlink2.MAV_RESULT_ACCEPTED
+            else:
+                result = mavlink2.MAV_RESULT_DENIED
+        elif command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL:
+            msg_id, interval = int(p[0]), p[1]
+            if msg_id in STREAMABLE and math.isfinite(interval):
+                default = _stream_defaults("px4", self.period_us).get(msg_id, 0)
+                self.intervals_us[msg_id] = (
+                    0 if interval < 0 else default if interval == 0 else int(interval)
+                )
+                self._next_due_us.pop(msg_id, None)
+                result = mavlink2.MAV_RESULT_ACCEPTED
+        elif command in (
+            mavlink2.MAV_CMD_REQUEST_MESSAGE,
+            mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+        ):
+            msg_id = (
+                mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+                if command == mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
+                else int(p[0])
+                if math.isfinite(p[0])
+                else -1
+            )
+            if msg_id == mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION or msg_id in STREAMABLE:
+                self._ack(msg, command, mavlink2.MAV_RESULT_ACCEPTED)
+                self._emit(msg_id)
+                return
+        if result == mavlink2.MAV_RESULT_UNSUPPORTED:
+            self.stats.commands_unsupported += 1
+        self._ack(msg, command, result)
+
+    def _cmd_arm(self, arm: bool, force: bool) -> int:
+        if arm:
+            if not self.armed:
+                self.armed = True
+                self._hold_pos = self._state[0:3].copy()
+                self._hold_yaw = float(self._state[8])
+                if self.behaviour == Behaviour.IDLE:
+                    off = self.flavour != "ardupilot" and self._px4_main == Px4MainMode.OFFBOARD
+                    guided = self.flavour == "ardupilot" and self._copter == CopterMode.GUIDED
+                    self.behaviour = Behaviour.OFFBOARD if (off or guided) else Behaviour.HOLD
+                self._statustext("Armed")
+            return mavlink2.MAV_RESULT_ACCEPTED
+        if not self.armed:
+            return mavlink2.MAV_RESULT_ACCEPTED
+        if not self.landed and not force:
+            return mavlink2.MAV_RESULT_DENIED
+        self.armed = False
+        self.behaviour = Behaviour.IDLE
+        self._ardupilot_flying = False
+        self._statustext("Disarmed")
+        return mavlink2.MAV_RESULT_ACCEPTED
+
+    def _stream_ok(self) -> bool:
+        sp = self._setpoint
+        return (
+            sp is not None
+            and self._stream_start_us is not None
+            and self._now_us - sp.received_us <= OFFBOARD_LOSS_US
+            and sp.received_us - self._stream_start_us > OFFBOARD_STREAM_MIN_US
+        )
+
+    def _cmd_set_mode(self, base: float, main: float, sub: float) -> int:
+        if not (math.isfinite(base) and int(base) & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
+            return mavlink2.MAV_RESULT_UNSUPPORTED
+        main_i = int(main) if math.isfinite(main) else -1
+        sub_i = int(sub) if math.isfinite(sub) else 0
+        self._failsafe_since_us = None
+        if self.flavour == "ardupilot":
+            if main_i == CopterMode.GUIDED:
+                self._copter = CopterMode.GUIDED
+                self._enter_hold()
+                return mavlink2.MAV_RESULT_ACCEPTED
+            if main_i in (CopterMode.LOITER, CopterMode.BRAKE):
+                self._copter = CopterMode(main_i)
+                self._enter_hold()
+                return mavlink2.MAV_RESULT_ACCEPTED
+            if main_i == CopterMode.LAND:
+                self._enter_land()
+                return mavlink2.MAV_RESULT_ACCEPTED
+            return mavlink2.MAV_RESULT_UNSUPPORTED
+        if main_i == Px4MainMode.OFFBOARD:
+            if not (self._stream_ok() or (self._offboard_ready_waiver and self._setpoint)):
+                self._statustext(
+                    "Offboard denied: no setpoint stream", mavlink2.MAV_SEVERITY_WARNING
+                )
+                return mavlink2.MAV_RESULT_DENIED
+            self._offboard_ready_waiver = False
+            self._set_px4(Px4MainMode.OFFBOARD)
+            self.behaviour = Behaviour.OFFBOARD if self.armed else Behaviour.IDLE
+            return mavlink2.MAV_RESULT_ACCEPTED
+        if main_i in (Px4MainMode.POSCTL, Px4MainMode.ALTCTL) or (
+            main_i == Px4MainMode.AUTO and sub_i == Px4AutoSubMode.LOITER
+        ):
+            self._set_px4(
+                Px4MainMode(main_i), Px4AutoSubMode(sub_i) if main_i == 4 else Px4AutoSubMode.NONE
+            )
+            self._enter_hold()
+            return mavlink2.MAV_RESULT_ACCEPTED
+        if main_i == Px4MainMode.AUTO and sub_i == Px4AutoSubMode.LAND:
+            self._enter_land()
+            return mavlink2.MAV_RESULT_ACCEPTED
+        if main_i == Px4MainMode.AUTO and sub_i == Px4AutoSubMode.TAKEOFF:
+            return self._cmd_takeoff(math.nan)
+        return mavlink2.MAV_RESULT_UNSUPPORTED
+
+    def _cmd_takeoff(self, alt_param: float) -> int:
+        if not self.armed:
+            return mavlink2.MAV_RESULT_DENIED
+        if self.flavour == "ardupilot":
+            if self._copter != CopterMode.GUIDED:
+                return mavlink2.MAV_RESULT_DENIED
+            rel = alt_param if math.isfinite(alt_param) else DEFAULT_TAKEOFF_ALT_M
+        else:
+            # PX4 takes param7 as AMSL altitude; NaN means its default above the ground.
+            rel = (
+                alt_param - self.home.alt_m - self.local_origin_enu[2]
+                if math.isfinite(alt_param)
+                else DEFAULT_TAKEOFF_ALT_M
+            )
+            self._set_px4(Px4MainMode.AUTO, Px4AutoSubMode.TAKEOFF)
+        if rel <= 0.0:
+            return mavlink2.MAV_RESULT_DENIED
+        self._hold_pos = self._state[0:3].copy()
+        self._hold_yaw = float(self._state[8])
+        self._takeoff_alt_enu_z = float(self.local_origin_enu[2] + rel)
+        self._ardupilot_flying = True
+        self.behaviour = Behaviour.TAKEOFF
+        self._statustext(f"Takeoff to {rel:.1f} m")
+        return mavlink2.MAV_RESULT_ACCEPTED
+
+    def _setpoint_msg(self, msg: mavlink2.MAVLink_message, now_us: int) -> None:
+        mask = TypeMask(msg.type_mask & 0xFFF)
+        if msg.coordinate_frame != mavlink2.MAV_FRAME_LOCAL_NED:
+            self._reject_setpoint("frame not LOCAL_NED")
+            return
+        groups = []
+        for bits, values in (
+            (TypeMask.POS_IGNORE, (msg.x, msg.y, msg.z)),
+            (TypeMask.VEL_IGNORE, (msg.vx, msg.vy, msg.vz)),
+            (TypeMask.ACC_IGNORE, (msg.afx, msg.afy, msg.afz)),
+        ):
+            used = mask & bits
+            if used not in (0, bits):  # partial groups are not supported
+                self._reject_setpoint("partial type_mask")
+                return
+            arr = None if used else np.array(values, dtype=np.float64)
+            if arr is not None and not np.all(np.isfinite(arr)):
+                self._reject_setpoint("NaN in an enabled field")
+                return
+            groups.append(arr)
+        if groups[0] is None and groups[1] is None:
+            self._reject_setpoint("neither position nor velocity")
+            return
+        yaw = None if mask & TypeMask.YAW_IGNORE else float(msg.yaw)
+        if yaw is not None and not math.isfinite(yaw):
+            self._reject_setpoint("NaN yaw")
+            return
+        prev = self._setpoint
+        if prev is None or now_us - prev.received_us > STREAM_GAP_US:
+            self._stream_start_us = now_us
+        self._setpoint = _Setpoint(groups[0], groups[1], groups[2], yaw, int(mask), now_us)
+
+    def _reject_setpoint(self, why: str) -> None:
+        self.stats.rejected_setpoints += 1
+        self._statustext(f"Setpoint rejected: {why}", mavlink2.MAV_SEVERITY_WARNING)
+
+    # ----------------------------------------------------------------- simulation side
+    def update(self, now_us: int, state_enu: FloatArray) -> None:
+        """Advance mode logic (failsafe, take-off and landing progress) at ``now_us``."""
+        self._now_us = now_us
+        self._state = np.asarray(state_enu, dtype=np.float64).copy()
+        sp = self._setpoint
+        if self.flavour != "ardupilot" and self._px4_main == Px4MainMode.OFFBOARD and self.armed:
+            lost = sp is None or now_us - sp.received_us > OFFBOARD_LOSS_US
+            if lost and self._failsafe_since_us is None:
+                self._failsafe_since_us = now_us
+                self._set_px4(Px4MainMode.AUTO, Px4AutoSubMode.LOITER)
+                self._enter_hold()
+                self._statustext("Failsafe: offboard lost, holding", mavlink2.MAV_SEVERITY_CRITICAL)
+        if (
+            self._failsafe_since_us is not None
+            and self.behaviour == Behaviour.HOLD
+            and now_us - self._failsafe_since_us >= self.failsafe_land_after_us
+        ):
+            self._failsafe_since_us = None
+            self._enter_land()
+            self._statustext("Failsafe: landing", mavlink2.MAV_SEVERITY_CRITICAL)
+        if self.behaviour == Behaviour.TAKEOFF and (
+            abs(self._state[2] - self._takeoff_alt_enu_z) < 0.3
+        ):
+            if self.flavour == "ardupilot":
+                self._hold_pos = np.array([*self._hold_pos[:2], self._takeoff_alt_enu_z])
+                self.behaviour = Behaviour.OFFBOARD
+            else:
+                self._set_px4(Px4MainMode.AUTO, Px4AutoSubMode.LOITER)
+                self._hold_pos = np.array([*self._hold_pos[:2], self._takeoff_alt_enu_z])
+                self.behaviour = Behaviour.HOLD
+            self._statustext("Takeoff complete")
+        if self.behaviour == Behaviour.LAND:
+            self._land_z = max(
+                float(self.local_origin_enu[2]), self._land_z - LAND_SPEED_MPS * self.period_us / US
+            )
+            if self.landed:
+                self._landed_since_us = self._landed_since_us or now_us
+                if now_us - self._landed_since_us >= DISARM_AFTER_LANDING_US:
+                    self.armed = False
+                    self.behaviour = Behaviour.IDLE
+                    self._ardupilot_flying = False
+                    self._landed_since_us = None
+                    self._statustext("Landed, disarmed")
+            else:
+                self._landed_since_us = None
+        if (
+            self.flavour == "ardupilot"
+            and self.behaviour == Behaviour.OFFBOARD
+            and sp is not None
+            and sp.pos_ned is None
+            and now_us - sp.received_us > ARDUPILOT_VEL_TIMEOUT_US
+            and sp.received_us >= 0
+        ):
+            # Velocity setpoint expired: stop and hold here.
+            self._setpoint = None
+            self._hold_pos = self._state[0:3].copy()
+
+    @property
+    def setpoint(self) -> ActiveSetpoint:
+        """The setpoint the autopilot should track now (world frame ENU)."""
+        b = self.behaviour
+        if b == Behaviour.OFFBOARD:
+            sp = self._setpoint
+            if sp is not None and (self.flavour != "ardupilot" or self._ardupilot_flying):
+                pos = None if sp.pos_ned is None else frames.ned_to_enu_pos(sp.pos_ned)
+                pos = None if pos is None else pos + self.local_origin_enu
+                vel = None if sp.vel_ned is None else frames.ned_to_enu_vel(sp.vel_ned)
+                acc = None if sp.acc_ned is None else frames.ned_to_enu_vel(sp.acc_ned)
+                if sp.yaw_ned is not None:
+                    self._hold_yaw = float(frames.yaw_ned_to_enu(sp.yaw_ned))
+                return ActiveSetpoint(pos, vel, acc, self._hold_yaw)
+        if b == Behaviour.TAKEOFF:
+            pos = np.array([self._hold_pos[0], self._hold_pos[1], self._takeoff_alt_enu_z])
+            return ActiveSetpoint(pos, None, None, self._hold_yaw)
+        if b == Behaviour.LAND:
+            pos = np.array([self._hold_pos[0], self._hold_pos[1], self._land_z])
+            vz = -LAND_SPEED_MPS if self._land_z > self.local_origin_enu[2] else 0.0
+            return ActiveSetpoint(pos, np.array([0.0, 0.0, vz]), None, self._hold_yaw)
+        return ActiveSetpoint(self._hold_pos.copy(), np.zeros(3), None, self._hold_yaw)
+
+    # ----------------------------------------------------------------- telemetry
+    def telemetry(self, now_us: int, state_enu: FloatArray) -> None:
+        """Queue every message whose interval has elapsed at ``now_us`` (simulated time)."""
+        self._now_us = now_us
+        self._state = np.asarray(state_enu, dtype=np.float64).copy()
+        for msg_id, interval in self.intervals_us.items():
+            if interval <= 0:
+                continue
+            due = self._next_due_us.get(msg_id, 0)
+            if now_us >= due:
+                self._emit(msg_id)
+                self._next_due_us[msg_id] = now_us + interval
+
+    def barrier_reply(self, tick: int) -> None:
+        """Close tick ``tick``'s telemetry with the lockstep barrier message."""
+        self._send(
+            mavlink2.MAVLink_named_value_int_message(
+                self._now_us // 1000, BARRIER_NAME.encode(), int(tick)
+            )
+        )
+
+    def _emit(self, msg_id: int) -> None:
+        s = self._state
+        t_ms = (self._now_us // 1000) & 0xFFFFFFFF
+        pos_ned, vel_ned, eul_ned, rates_frd = frames.state_enu_to_ned(s)
+        local_ned = frames.enu_to_ned_pos(s[0:3] - self.local_origin_enu)
+        m = mavlink2
+        if msg_id == m.MAVLINK_MSG_ID_HEARTBEAT:
+            base = m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (
+                m.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0
+            )
+            if self.behaviour in (Behaviour.OFFBOARD, Behaviour.HOLD, Behaviour.TAKEOFF):
+                base |= m.MAV_MODE_FLAG_GUIDED_ENABLED | m.MAV_MODE_FLAG_STABILIZE_ENABLED
+            autopilot = (
+                m.MAV_AUTOPILOT_ARDUPILOTMEGA
+                if self.flavour == "ardupilot"
+                else m.MAV_AUTOPILOT_PX4
+            )
+            status = m.MAV_STATE_ACTIVE if self.armed else m.MAV_STATE_STANDBY
+            self._send(
+                m.MAVLink_heartbeat_message(
+                    m.MAV_TYPE_QUADROTOR, autopilot, base, self.custom_mode, status, 3
+                )
+            )
+        elif msg_id == m.MAVLINK_MSG_ID_SYS_STATUS:
+            sensors = (
+                m.MAV_SYS_STATUS_SENSOR_3D_GYRO
+                | m.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+                | m.MAV_SYS_STATUS_SENSOR_3D_MAG
+                | m.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+                | m.MAV_SYS_STATUS_SENSOR_GPS
+            )
+            self._send(
+                m.MAVLink_sys_status_message(
+                    sensors, sensors, sensors, 100, 16_000, -1, 100, 0, 0, 0, 0, 0, 0
+                )
+            )
+        elif msg_id == m.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
+            if self.behaviour == Behaviour.TAKEOFF:
+                landed = m.MAV_LANDED_STATE_TAKEOFF
+            elif self.behaviour == Behaviour.LAND and not self.landed:
+                landed = m.MAV_LANDED_STATE_LANDING
+            elif self.landed:
+                landed = m.MAV_LANDED_STATE_ON_GROUND
+            else:
+                landed = m.MAV_LANDED_STATE_IN_AIR
+            self._send(m.MAVLink_extended_sys_state_message(m.MAV_VTOL_STATE_MC, landed))
+        elif msg_id == m.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+            self._send(m.MAVLink_local_position_ned_message(t_ms, *local_ned, *vel_ned))
+        elif msg_id == m.MAVLINK_MSG_ID_ATTITUDE:
+            self._send(m.MAVLink_attitude_message(t_ms, *eul_ned, *rates_frd))
+        elif msg_id == m.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
+            q = frames.euler_to_quaternion(eul_ned)
+            self._send(m.MAVLink_attitude_quaternion_message(t_ms, *q, *rates_frd, [0.0] * 4))
+        elif msg_id == m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+            lat, lon, alt = frames.ned_to_geodetic(pos_ned, self.home)
+            rel = s[2] - self.local_origin_enu[2]
+            hdg = round(math.degrees(eul_ned[2]) * 100) % 36000
+            self._send(
+                m.MAVLink_global_position_int_message(
+                    t_ms, round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
+                    round(rel * 1000), *(int(np.clip(round(v * 100), -32768, 32767))
+                                         for v in vel_ned), hdg,
+                )
+            )  # fmt: skip
+        elif msg_id == m.MAVLINK_MSG_ID_HOME_POSITION:
+            o = frames.enu_to_ned_pos(self.local_origin_enu)
+            lat, lon, alt = frames.ned_to_geodetic(o, self.home)
+            self._send(
+                m.MAVLink_home_position_message(
+                    round(lat * 1e7), round(lon * 1e7), round(alt * 1000), 0.0, 0.0, 0.0,
+                    [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, self._now_us,
+                )
+            )  # fmt: skip
+        elif msg_id == m.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:
+            sp = self.setpoint
+            mask = TypeMask.ACC_IGNORE | TypeMask.YAW_RATE_IGNORE
+            p = np.full(3, np.nan) if sp.pos_enu is None else frames.enu_to_ned_pos(
+                sp.pos_enu - self.local_origin_enu)  # fmt: skip
+            v = np.full(3, np.nan) if sp.vel_enu is None else frames.enu_to_ned_vel(sp.vel_enu)
+            mask |= TypeMask.POS_IGNORE if sp.pos_enu is None else 0
+            mask |= TypeMask.VEL_IGNORE if sp.vel_enu is None else 0
+            self._send(
+                m.MAVLink_position_target_local_ned_message(
+                    t_ms, m.MAV_FRAME_LOCAL_NED, int(mask), *p, *v, 0.0, 0.0, 0.0,
+                    float(frames.yaw_enu_to_ned(sp.yaw_rad)), 0.0,
+                )
+            )  # fmt: skip
+        elif msg_id == m.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            caps = (
+                m.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+                | m.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                | m.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | m.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                | m.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+            )
+            self._send(
+                m.MAVLink_autopilot_version_message(
+                    caps, 0x01_00_00_FF, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, self.sysid
+                )
+            )
