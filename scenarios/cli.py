@@ -1,0 +1,317 @@
+"""The ``encircle`` command line.
+
+``encircle run [SCENARIO]``    vehicles + mission over MAVLink/UDP in lockstep, to completion
+``encircle sim SCENARIO``      only the simulated vehicles, in real time, for external tools
+``encircle fly SCENARIO``      only the mission, against external vehicles (``--connect``)
+``encircle validate SCENARIO`` check a scenario file
+``encircle report RUN_DIR``    redraw the plots of a run folder
+``encircle tracking``          the paper's tracking experiment (section III-A)
+``encircle sweep SCENARIO``    Monte Carlo sweep over seeds and parameter values on Dask
+``encircle schema``            print the scenario JSON Schema
+
+Exit codes: 0 success, 1 the run finished without meeting its goals or failed, 2 bad input,
+130 interrupted by SIGINT, 143 terminated by SIGTERM.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+from collections.abc import Sequence
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+EXIT_OK = 0
+EXIT_FAILED = 1
+EXIT_BAD_INPUT = 2
+EXIT_SIGINT = 130
+EXIT_SIGTERM = 143
+
+
+class _Signals:
+    """Turns SIGINT/SIGTERM into a stop event (and remembers which one came)."""
+
+    def __init__(self) -> None:
+        self.stop = threading.Event()
+        self.signum: int | None = None
+        self._old: dict[int, Any] = {}
+
+    def __enter__(self) -> _Signals:
+        for s in (signal.SIGINT, signal.SIGTERM):
+            self._old[s] = signal.signal(s, self._handle)
+        return self
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        if self.stop.is_set():  # a second Ctrl-C: give up at once
+            raise KeyboardInterrupt
+        self.signum = signum
+        self.stop.set()
+
+    def __exit__(self, *exc: object) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+    def exit_code(self, default: int) -> int:
+        if self.signum == signal.SIGINT:
+            return EXIT_SIGINT
+        if self.signum == signal.SIGTERM:
+            return EXIT_SIGTERM
+        return default
+
+
+def _err(msg: str) -> None:
+    print(f"encircle: {msg}", file=sys.stderr)
+
+
+def _scenario_path(arg: str | None) -> Path:
+    from scenarios.loader import builtin
+
+    if arg is None:
+        return builtin("paper-table4")
+    p = Path(arg)
+    if not p.exists() and not p.suffix:
+        try:
+            return builtin(arg)
+        except (FileNotFoundError, KeyError, ValueError):
+            pass
+    return p
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from scenarios.loader import load
+
+    scn = load(_scenario_path(args.scenario), overrides=args.set)
+    nv = len(scn.vehicles)
+    print(f"{args.scenario}: ok ({nv} vehicles, {len(scn.obstacles)} obstacles)")
+    return EXIT_OK
+
+
+def _cmd_schema(args: argparse.Namespace) -> int:
+    from scenarios.loader import json_schema
+
+    print(json.dumps(json_schema(), indent=2))
+    return EXIT_OK
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from scenarios.runner import default_out_dir, run
+
+    path = _scenario_path(args.scenario)
+    out = Path(args.out) if args.out else default_out_dir(path)
+    with _Signals() as sig:
+        summary = run(
+            path,
+            out_dir=out,
+            seed=args.seed,
+            duration_s=args.duration,
+            overrides=args.set,
+            stop=sig.stop,
+            progress=not args.quiet,
+            physics=args.physics,
+            plots=not args.no_plots,
+            animation=args.animation,
+        )
+    if not args.quiet:
+        from scenarios.report import print_comparison
+
+        print_comparison(summary)
+        print(f"results in {out}")
+    if not summary.get("complete", False):
+        return sig.exit_code(EXIT_FAILED)
+    return EXIT_OK if summary.get("success") else EXIT_FAILED
+
+
+def _cmd_sim(args: argparse.Namespace) -> int:
+    from scenarios.runner import sim
+
+    with _Signals() as sig:
+        sim(
+            _scenario_path(args.scenario),
+            overrides=args.set,
+            stop=sig.stop,
+            host=args.host,
+            speed=args.speed,
+            gcs=not args.no_gcs,
+            physics=args.physics,
+            tlog=Path(args.tlog) if args.tlog else None,
+        )
+    return sig.exit_code(EXIT_OK)
+
+
+def _cmd_fly(args: argparse.Namespace) -> int:
+    from scenarios.runner import fly
+
+    with _Signals() as sig:
+        summary = fly(
+            _scenario_path(args.scenario),
+            connect=args.connect,
+            flavour=args.flavour,
+            out_dir=Path(args.out) if args.out else None,
+            overrides=args.set,
+            stop=sig.stop,
+            duration_s=args.duration,
+        )
+    if not summary.get("complete", False):
+        return sig.exit_code(EXIT_FAILED)
+    return EXIT_OK if summary.get("success") else EXIT_FAILED
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from scenarios.plots import plot_run
+    from scenarios.report import print_comparison
+
+    run_dir = Path(args.run_dir)
+    if not (run_dir / "timeseries.csv").exists():
+        _err(f"{run_dir}: not a run folder (no timeseries.csv)")
+        return EXIT_BAD_INPUT
+    files = plot_run(run_dir, animation=args.animation)
+    summary_path = run_dir / "summary.json"
+    if summary_path.exists():
+        print_comparison(json.loads(summary_path.read_text(encoding="utf-8")))
+    for f in files:
+        print(f)
+    return EXIT_OK
+
+
+def _cmd_tracking(args: argparse.Namespace) -> int:
+    from scenarios.tracking import run_tracking
+
+    out = Path(args.out)
+    res = run_tracking(case=args.case, duration_s=args.duration, physics=args.physics, out_dir=out)
+    print(json.dumps(res, indent=2, default=float))
+    return EXIT_OK
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from scenarios.sweep import sweep
+
+    with _Signals() as sig:
+        result = sweep(
+            _scenario_path(args.scenario),
+            seeds=args.seeds,
+            grid=args.set,
+            out_dir=Path(args.out),
+            workers=args.workers,
+            scheduler=args.scheduler,
+            duration_s=args.duration,
+            stop=sig.stop,
+            progress=not args.quiet,
+        )
+    print(json.dumps(result.get("aggregate", {}), indent=2, default=float))
+    return sig.exit_code(EXIT_OK if result.get("complete") else EXIT_FAILED)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``encircle``."""
+    p = argparse.ArgumentParser(
+        prog="encircle",
+        description="Quadcopter swarm search, encirclement and herding over FMUs and MAVLink.",
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def scenario_arg(sp: argparse.ArgumentParser, optional: bool = False) -> None:
+        sp.add_argument(
+            "scenario",
+            nargs="?" if optional else None,
+            help="scenario TOML file or bundled name (default: paper-table4)"
+            if optional
+            else "scenario TOML file or bundled name",
+        )
+        sp.add_argument(
+            "--set",
+            action="append",
+            default=[],
+            metavar="KEY=VALUE",
+            help="override a scenario value by dotted path, e.g. mission.rho_star_m=2.5",
+        )
+
+    r = sub.add_parser("run", help="run vehicles and mission in lockstep to completion")
+    scenario_arg(r, optional=True)
+    r.add_argument("--out", help="run folder (default: runs/<scenario>-<time>)")
+    r.add_argument("--seed", type=int, help="random seed (default: the scenario's)")
+    r.add_argument("--duration", type=float, help="simulated duration [s]")
+    r.add_argument("--physics", choices=("fmu", "numpy"), default="fmu")
+    r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    r.add_argument("--animation", action="store_true", help="also write replay.gif")
+    r.add_argument("--quiet", action="store_true", help="no progress bar or table")
+    r.set_defaults(func=_cmd_run)
+
+    s = sub.add_parser("sim", help="start only the simulated vehicles, in real time")
+    scenario_arg(s)
+    s.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    s.add_argument("--speed", type=float, default=1.0, help="real-time speed factor")
+    s.add_argument("--no-gcs", action="store_true", help="no ground-station link on 14550")
+    s.add_argument("--physics", choices=("fmu", "numpy"), default="fmu")
+    s.add_argument("--tlog", help="record MAVLink traffic to this .tlog")
+    s.set_defaults(func=_cmd_sim)
+
+    f = sub.add_parser("fly", help="run only the mission against external vehicles")
+    scenario_arg(f)
+    f.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="ADDRESS",
+        help="one pymavlink address per scenario vehicle, in file order "
+        "(e.g. udpin:0.0.0.0:14540); defaults to each vehicle's `connect` field",
+    )
+    f.add_argument("--flavour", choices=("encircle", "px4", "ardupilot"), default=None)
+    f.add_argument("--out", help="run folder")
+    f.add_argument("--duration", type=float, help="mission duration [s]")
+    f.set_defaults(func=_cmd_fly)
+
+    v = sub.add_parser("validate", help="check a scenario file")
+    scenario_arg(v)
+    v.set_defaults(func=_cmd_validate)
+
+    rep = sub.add_parser("report", help="redraw the plots of a run folder")
+    rep.add_argument("run_dir")
+    rep.add_argument("--animation", action="store_true")
+    rep.set_defaults(func=_cmd_report)
+
+    t = sub.add_parser("tracking", help="the paper's tracking experiment (III-A)")
+    t.add_argument("--case", choices=("helix", "replica"), default="helix")
+    t.add_argument("--duration", type=float, default=60.0)
+    t.add_argument("--physics", choices=("fmu", "numpy"), default="fmu")
+    t.add_argument("--out", default="runs/tracking")
+    t.set_defaults(func=_cmd_tracking)
+
+    sw = sub.add_parser("sweep", help="Monte Carlo sweep on Dask")
+    scenario_arg(sw, optional=True)
+    sw.add_argument("--seeds", type=int, default=10, help="number of seeds (0..N-1)")
+    sw.add_argument("--out", default="runs/sweep")
+    sw.add_argument("--workers", type=int, default=2)
+    sw.add_argument("--scheduler", help="address of an existing Dask scheduler")
+    sw.add_argument("--duration", type=float)
+    sw.add_argument("--quiet", action="store_true")
+    sw.set_defaults(func=_cmd_sweep)
+
+    sc = sub.add_parser("schema", help="print the scenario JSON Schema")
+    sc.set_defaults(func=_cmd_schema)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``encircle`` console script; returns the exit code."""
+    from scenarios.loader import ScenarioError
+
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except ScenarioError as exc:
+        _err(str(exc))
+        return EXIT_BAD_INPUT
+    except FileNotFoundError as exc:
+        _err(str(exc))
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        _err("interrupted")
+        return EXIT_SIGINT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

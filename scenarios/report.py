@@ -1,0 +1,88 @@
+"""The end-of-run table: this run's results beside the paper's (section III-B)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from rich.console import Console
+from rich.table import Table
+
+#: Values the paper reports for its Table IV scenario (section III-B).
+PAPER = {
+    "uav_uav": 1.32957,
+    "uav_target": 1.94359,
+    "uav_obstacle": 1.60632,
+    "capture_s": "115-124",
+    "team_cost": ("913.55 (UAVs 3, 4, 5, 7)", "1218.1 (UAVs 1, 2, 6, 8)"),
+    "radius_m": 2.99,
+}
+
+
+def _fmt(v: Any, digits: int = 3) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.{digits}f}"
+    return str(v)
+
+
+def comparison_rows(summary: Mapping[str, Any]) -> list[tuple[str, str, str]]:
+    """Rows (quantity, this run, paper) for the comparison table."""
+    rows: list[tuple[str, str, str]] = []
+    md = summary.get("min_distance_m", {})
+    labels = {
+        "uav_uav": "min distance searcher-searcher [m]",
+        "uav_target": "min distance searcher-target [m]",
+        "uav_obstacle": "min clearance searcher-building [m]",
+    }
+    for key, label in labels.items():
+        d = md.get(key) or {}
+        val = d.get("value")
+        where = ""
+        if val is not None:
+            where = f" at {_fmt(d.get('time_s'), 2)} s {'/'.join(map(str, d.get('pair') or []))}"
+        rows.append((label, _fmt(val, 5) + where, f"{PAPER[key]:.5f}"))
+    rows.append(("collisions", _fmt(summary.get("collisions")), "0"))
+    for j, t in enumerate(summary.get("targets", [])):
+        paper_cost = PAPER["team_cost"][j] if j < len(PAPER["team_cost"]) else "-"
+        members = ", ".join(map(str, t.get("members") or []))
+        rows.append((f"{t.get('id')}: team", members or "-", paper_cost.split(" (")[-1][:-1]))
+        rows.append((f"{t.get('id')}: team cost", _fmt(t.get("total_cost"), 2), paper_cost))
+        rows.append((f"{t.get('id')}: captured at [s]", _fmt(t.get("captured_s"), 2), "115-124"))
+        rows.append((f"{t.get('id')}: herded at [s]", _fmt(t.get("herded_s"), 2), "-"))
+        rows.append(
+            (
+                f"{t.get('id')}: formation radius error [m]",
+                _fmt(t.get("final_radius_error_m"), 4),
+                "0.01 (2.99 vs 3)",
+            )
+        )
+        rows.append(
+            (
+                f"{t.get('id')}: distance to spot [m]",
+                _fmt(t.get("final_distance_to_spot_m"), 3),
+                "-",
+            )
+        )
+    return rows
+
+
+def print_comparison(summary: Mapping[str, Any], console: Console | None = None) -> None:
+    """Print this run's key results beside the paper's."""
+    console = console or Console()
+    table = Table(title=f"{summary.get('scenario', '')} (seed {summary.get('seed')})")
+    table.add_column("quantity")
+    table.add_column("this run")
+    table.add_column("paper")
+    for row in comparison_rows(summary):
+        table.add_row(*row)
+    console.print(table)
+    status = "success" if summary.get("success") else "NOT successful"
+    if not summary.get("complete", True):
+        status += " (incomplete: " + str(summary.get("stopped_by", "stopped")) + ")"
+    console.print(
+        f"{status}; simulated {_fmt(summary.get('sim_time_s'), 1)} s in "
+        f"{_fmt(summary.get('wall_time_s'), 1)} s wall "
+        f"({_fmt(summary.get('real_time_factor'), 1)}x real time)"
+    )

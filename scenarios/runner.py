@@ -1,0 +1,587 @@
+"""The composition root: the only place that wires the vehicle side and the mission side together.
+
+``run()`` is what the CLI, the tests and sweeps call, in-process. It starts the simulated vehicles
+(``bridge.simulator``) and the mission (``mission.agents`` through ``mission.link``) connected by
+MAVLink over UDP on free ports, in lockstep, and runs to completion; ``sim()`` starts only the
+vehicles in real time for external tools; ``fly()`` runs only the mission against external
+vehicles.
+
+One tick of ``run()`` (mission period, 20 Hz by default)::
+
+    telemetry (ENU) --> Mission.tick --> FleetLink.send_setpoints --> MAVLink/UDP + barrier
+        --> Simulator.tick (k physics steps: autopilot + FMUs) --> true states (k, n, 12)
+        --> metrics at the physics rate, time series, decision log --> FleetLink.receive
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mission.fleet import POS, FloatArray
+from scenarios.loader import ScenarioError, dump, load, resolve_signing_key
+from scenarios.results import RunWriter
+from scenarios.schema import Scenario
+
+ProgressFn = Callable[[float, float, int, int], None]
+
+
+def default_out_dir(scenario_path: Path) -> Path:
+    """``runs/<scenario name>-<YYYYmmdd-HHMMSS>`` below the working directory."""
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    return Path("runs") / f"{Path(scenario_path).stem}-{stamp}"
+
+
+def _load(
+    scenario: Scenario | str | Path,
+    seed: int | None,
+    duration_s: float | None,
+    overrides: Sequence[str],
+) -> Scenario:
+    extra = list(overrides)
+    if seed is not None:
+        extra.append(f"seed={int(seed)}")
+    if duration_s is not None:
+        extra.append(f"timing.duration_s={float(duration_s)!r}")
+    if isinstance(scenario, Scenario):
+        if extra:
+            from scenarios.loader import loads
+
+            return loads(dump(scenario), source=f"<{scenario.name}>", overrides=extra)
+        return scenario
+    return load(scenario, overrides=extra)
+
+
+def vehicle_params(scn: Scenario) -> dict[str, FloatArray]:
+    """FMU parameters of every vehicle, each shape (n,), keyed by FMU parameter name."""
+    types = [scn.vehicle_type(v) for v in scn.vehicles]
+    return {
+        "m": np.array([t.m_kg for t in types]),
+        "g": np.array([t.g_mps2 for t in types]),
+        "Jxx": np.array([t.Jxx_kgm2 for t in types]),
+        "Jyy": np.array([t.Jyy_kgm2 for t in types]),
+        "Jzz": np.array([t.Jzz_kgm2 for t in types]),
+        "l": np.array([t.l_m for t in types]),
+        "d": np.array([t.d_per_s for t in types]),
+    }
+
+
+def arena_bounds(scn: Scenario) -> tuple[FloatArray, FloatArray]:
+    """The arena's usable box (ENU) [m], the margin taken off every side; ground stays at 0."""
+    lo = np.array(scn.arena.min_enu_m, dtype=np.float64) + scn.arena.margin_m
+    hi = np.array(scn.arena.max_enu_m, dtype=np.float64) - scn.arena.margin_m
+    lo[2] = max(lo[2], scn.arena.margin_m)
+    return lo, hi
+
+
+def cylinders(scn: Scenario) -> FloatArray:
+    """Buildings as ``(m, 4)`` [cx, cy, cz, radius] (ENU, m; each from z = 0 to 2 cz)."""
+    rows = [[*o.center_enu_m, o.radius_m] for o in scn.obstacles]
+    return np.array(rows, dtype=np.float64).reshape(-1, 4)
+
+
+def parking_spots(scn: Scenario) -> FloatArray:
+    """Parking spot of each target, shape (n_targets, 3) (ENU) [m]."""
+    from mission.formation import parking_spots as spread
+
+    targets = scn.targets
+    given = [scn.vehicles[i].spot_enu_m for i in targets]
+    lo, hi = arena_bounds(scn)
+    spots = spread(
+        n_targets=len(targets),
+        endpoint_enu_m=np.array(scn.mission.endpoint_enu_m, dtype=np.float64),
+        spacing_m=max(scn.mission.park_spacing_m, 2 * scn.mission.rho_star_m + 2.0),
+        arena_min_enu_m=lo,
+        arena_max_enu_m=hi,
+        obstacles=cylinders(scn),
+        clearance_m=scn.mission.rho_star_m + 2.0,
+    )
+    for j, g in enumerate(given):
+        if g is not None:
+            spots[j] = g
+    return np.asarray(spots, dtype=np.float64)
+
+
+@dataclass
+class _Parts:
+    """Everything one run wires together (kept for clean shutdown)."""
+
+    sim: Any = None
+    link: Any = None
+    writer: RunWriter | None = None
+
+
+def _mission_and_metrics(
+    scn: Scenario, rng: np.random.Generator, spots: FloatArray
+) -> tuple[Any, Any, Any]:
+    from mission.metrics import MetricsRecorder
+
+    from mission.agents import Mission, MissionConfig
+    from mission.collision import CollisionWorld
+    from mission.guidance import Avoidance, AvoidanceParams
+
+    m = scn.mission
+    lo, hi = arena_bounds(scn)
+    cyl = cylinders(scn)
+    radii = scn.body_radii_m()
+    vmax = scn.max_speeds_mps()
+    world = CollisionWorld(cyl, radii)
+    avoid = Avoidance(
+        world,
+        AvoidanceParams(k_att=m.k_att, k_rep=m.k_rep, rho0_m=m.rho0_m, n=m.apf_n, mode=m.apf_mode),
+        max_speed_mps=vmax,
+        body_radius_m=radii,
+        dt_s=scn.mission_period_s,
+    )
+    cfg = MissionConfig(
+        roles=tuple(v.role for v in scn.vehicles),
+        names=tuple(scn.ids),
+        max_speed_mps=vmax,
+        body_radius_m=radii,
+        arena_min_enu_m=lo,
+        arena_max_enu_m=hi,
+        spots_enu_m=spots,
+        endpoint_enu_m=np.array(m.endpoint_enu_m, dtype=np.float64),
+        obstacles=cyl,
+        rho_star_m=m.rho_star_m,
+        detection_radius_m=m.detection_radius_m,
+        comm_range_m=m.comm_range_m,
+        radio_latency_s=m.radio_latency_s,
+        radio_loss=m.radio_loss,
+        k1=m.k1,
+        k2=m.k2,
+        k3=m.k3,
+        k4=m.k4,
+        k5=m.k5,
+        gamma=m.gamma,
+        epsilon=m.epsilon,
+        capture_tolerance_m=m.capture_tolerance_m,
+        capture_hold_s=m.capture_hold_s,
+        search=m.search,
+        target_sensing_range_m=m.target_sensing_range_m,
+        target_flee_speed_mps=m.target_flee_speed_mps,
+        target_wander_speed_mps=m.target_wander_speed_mps,
+        dt_s=scn.mission_period_s,
+    )
+    mission = Mission(cfg, rng, avoid=avoid)
+    metrics = MetricsRecorder(
+        roles=[v.role for v in scn.vehicles],
+        names=scn.ids,
+        body_radius_m=radii,
+        cylinders=cyl,
+        rho_star_m=m.rho_star_m,
+        capture_tolerance_m=m.capture_tolerance_m,
+        capture_hold_s=m.capture_hold_s,
+        herd_radius_m=m.herd_radius_m,
+        herd_hold_s=m.herd_hold_s,
+    )
+    return mission, metrics, world
+
+
+def _vehicle_specs(scn: Scenario) -> list[Any]:
+    from bridge.simulator import VehicleSpec
+
+    params = vehicle_params(scn)
+    x0 = scn.start_state()
+    specs = []
+    for i, v in enumerate(scn.vehicles):
+        t = scn.vehicle_type(v)
+        specs.append(
+            VehicleSpec(
+                name=v.id,
+                sysid=i + 1,
+                params={k: float(a[i]) for k, a in params.items()},
+                x0=x0[i],
+                max_speed_mps=t.max_speed_mps,
+                airborne=v.airborne,
+                controller=t.controller,
+            )
+        )
+    return specs
+
+
+def _rngs(seed: int) -> dict[str, np.random.Generator]:
+    """Independent generators per consumer, all from the scenario seed."""
+    names = ("mission", "link_up", "link_down", "sim")
+    children = np.random.SeedSequence(seed).spawn(len(names))
+    return {n: np.random.default_rng(c) for n, c in zip(names, children, strict=True)}
+
+
+def run(
+    scenario: Scenario | str | Path,
+    out_dir: str | Path | None = None,
+    seed: int | None = None,
+    duration_s: float | None = None,
+    overrides: Sequence[str] = (),
+    stop: threading.Event | None = None,
+    progress: bool | ProgressFn = False,
+    physics: str = "fmu",
+    plots: bool | None = None,
+    animation: bool | None = None,
+) -> dict[str, Any]:
+    """Run a scenario end to end: simulated vehicles and mission over MAVLink/UDP, lockstep.
+
+    Parameters
+    ----------
+    scenario : Scenario, str or Path
+        A loaded scenario or the path of a scenario file.
+    out_dir : path, optional
+        The run folder (default ``runs/<name>-<time>``).
+    seed, duration_s : optional
+        Override the scenario's seed and duration [s].
+    overrides : sequence of str
+        Dotted ``KEY=VALUE`` overrides, as on the command line.
+    stop : threading.Event, optional
+        Set it to stop the run cleanly (signal handlers live in the CLI, not here, so that
+        ``run()`` also works on worker threads).
+    progress : bool or callable
+        True for a progress bar; or ``f(sim_time_s, duration_s, captured, n_targets)``.
+    physics : {"fmu", "numpy"}
+        The quadcopter FMUs through fmpy (default) or the numpy reference of the same equations.
+    plots, animation : bool, optional
+        Draw the figures / an animated replay at the end (default: the scenario's output table;
+        plots default on).
+
+    Returns
+    -------
+    dict
+        The summary also written to ``summary.json``.
+    """
+    scn = _load(scenario, seed, duration_s, overrides)
+    out = Path(out_dir) if out_dir is not None else default_out_dir(Path(scn.name))
+    stop = stop or threading.Event()
+    rngs = _rngs(scn.seed)
+    key = resolve_signing_key(scn)
+    names = scn.ids
+    roles = [v.role for v in scn.vehicles]
+    n = scn.n_vehicles
+    spots = parking_spots(scn)
+    parts = _Parts()
+    wall0 = time.perf_counter()
+    summary: dict[str, Any] = {
+        "scenario": scn.name,
+        "seed": scn.seed,
+        "complete": False,
+        "stopped_by": None,
+        "success": False,
+        "sim_time_s": 0.0,
+        "wall_time_s": 0.0,
+        "real_time_factor": 0.0,
+        "physics": physics,
+        "rho_star_m": scn.mission.rho_star_m,
+    }
+    writer = RunWriter(out, names, roles)
+    parts.writer = writer
+    writer.write_scenario(dump(scn))
+    writer.summary(summary)
+    bar = _Progress(progress, scn.timing.duration_s, len(scn.targets))
+    metrics = None
+    mission = None
+    t_now = 0.0
+    try:
+        from bridge.simulator import Simulator
+        from mission.link import FleetLink
+
+        mission, metrics, _world = _mission_and_metrics(scn, rngs["mission"], spots)
+        sim = Simulator(
+            _vehicle_specs(scn),
+            physics_step_s=scn.timing.physics_step_s,
+            mission_period_s=scn.mission_period_s,
+            mode="lockstep",
+            flavour=scn.link.flavour,
+            ports=None,
+            physics=physics,
+            tlog_path=writer.tlog_path if scn.output.tlog else None,
+            signing_key=key,
+            link_loss=scn.link.loss,
+            link_latency_s=scn.link.latency_s,
+            rng=rngs["link_down"],
+            gcs_link=False,
+            home_lat_deg=scn.mavlink.home_lat_deg,
+            home_lon_deg=scn.mavlink.home_lon_deg,
+            home_alt_m=scn.mavlink.home_alt_m,
+        )
+        parts.sim = sim
+        link = FleetLink(
+            sim.addresses(),
+            flavour=scn.link.flavour,
+            lockstep=True,
+            signing_key=key,
+            link_loss=scn.link.loss,
+            link_latency_s=scn.link.latency_s,
+            rng=rngs["link_up"],
+        )
+        parts.link = link
+        _lockstep_start(sim, link, scn, stop)
+        faults = sorted(scn.faults, key=lambda f: f.at_s)
+        ts_every = max(1, round(scn.timing.mission_rate_hz / scn.output.timeseries_rate_hz))
+        duration = scn.timing.duration_s
+        n_ticks = math.ceil(duration / scn.mission_period_s - 1e-9)
+        done_at: float | None = None
+        t_now = sim.time_s
+        t0 = t_now
+        for k in range(n_ticks):
+            if stop.is_set():
+                summary["stopped_by"] = "signal"
+                break
+            while faults and faults[0].at_s <= t_now - t0:
+                f = faults.pop(0)
+                sim.inject_fault(f.kind, scn.index_of(f.vehicle), duration_s=f.duration_s)
+                writer.events(
+                    [{"t_s": t_now - t0, "kind": "fault", "fault": f.kind, "vehicle": f.vehicle}]
+                )
+            states = link.states_enu
+            sp = mission.tick(t_now - t0, states, link.alive)
+            link.send_setpoints(sp.pos_enu, sp.vel_enu, sp.yaw_rad)
+            t_blk, s_blk = sim.tick()
+            teams = mission.teams()
+            metrics.update(np.asarray(t_blk) - t0, s_blk, teams)
+            writer.events(mission.drain_events())
+            t_now = float(t_blk[-1])
+            if scn.output.timeseries and k % ts_every == 0:
+                writer.sample(t_now - t0, s_blk[-1], sim.setpoints_enu, sim.modes)
+            if k % 20 == 0:
+                writer.flush()
+            link.receive()
+            captured = sum(1 for t in metrics.summary_targets() if t.get("captured_s") is not None)
+            bar.update(t_now - t0, captured)
+            if done_at is None and _all_herded(metrics):
+                done_at = t_now
+            if done_at is not None and t_now - done_at >= 5.0:
+                break
+        else:
+            summary["stopped_by"] = "duration"
+        if summary["stopped_by"] is None:
+            summary["stopped_by"] = "all targets herded"
+        summary["complete"] = summary["stopped_by"] != "signal"
+    except Exception as exc:
+        summary["complete"] = False
+        summary["stopped_by"] = "error"
+        summary["error"] = f"{type(exc).__name__}: {exc}"
+        writer.events([{"t_s": t_now, "kind": "error", "error": summary["error"]}])
+        if isinstance(exc, ScenarioError):
+            raise
+        from bridge.cosim import FmuError
+
+        if not isinstance(exc, FmuError):
+            raise
+    finally:
+        bar.close()
+        wall = time.perf_counter() - wall0
+        summary["sim_time_s"] = round(t_now, 6) if parts.sim is None else round(parts.sim.time_s, 6)
+        summary["wall_time_s"] = wall
+        summary["real_time_factor"] = summary["sim_time_s"] / wall if wall > 0 else 0.0
+        if metrics is not None:
+            summary.update(metrics.summary())
+            summary["success"] = bool(
+                summary["complete"]
+                and summary.get("collisions", 1) == 0
+                and all(
+                    t.get("captured_s") is not None and t.get("herded_s") is not None
+                    for t in summary.get("targets", [])
+                )
+            )
+        if parts.sim is not None:
+            with contextlib.suppress(Exception):
+                summary["mavlink"] = parts.sim.stats
+        for p in (parts.link, parts.sim):
+            if p is not None:
+                with contextlib.suppress(Exception):
+                    p.close()
+        writer.summary(summary)
+        writer.close()
+    draw = scn.output.plots if plots is None else plots
+    if draw and scn.output.timeseries:
+        from scenarios.plots import plot_run
+
+        plot_run(out, animation=scn.output.animation if animation is None else animation)
+    return summary
+
+
+def _all_herded(metrics: Any) -> bool:
+    targets = metrics.summary_targets()
+    return bool(targets) and all(t.get("herded_s") is not None for t in targets)
+
+
+def _lockstep_start(sim: Any, link: Any, scn: Scenario, stop: threading.Event) -> None:
+    """Connect and bring every vehicle into guided flight, ticking the simulation meanwhile."""
+    budget_ticks = int(60.0 / scn.mission_period_s)
+    link.begin(takeoff_alt_m=None)
+    for _ in range(budget_ticks):
+        if stop.is_set():
+            return
+        ready = link.poll_start()
+        sim.tick()
+        link.receive()
+        if ready:
+            return
+    raise TimeoutError("vehicles did not become ready for offboard control within 60 s")
+
+
+class _Progress:
+    """A rich progress bar over simulated time (or a user callback)."""
+
+    def __init__(self, progress: bool | ProgressFn, duration_s: float, n_targets: int) -> None:
+        self._fn: ProgressFn | None = progress if callable(progress) else None
+        self._bar: Any = None
+        self._n_targets = n_targets
+        self._duration = duration_s
+        self._wall0 = time.perf_counter()
+        if progress is True:
+            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+            self._bar = Progress(
+                TextColumn("[bold]sim"),
+                BarColumn(),
+                TextColumn("{task.completed:.0f}/{task.total:.0f} s"),
+                TextColumn("{task.fields[rtf]}"),
+                TextColumn("captured {task.fields[cap]}"),
+                TimeElapsedColumn(),
+                transient=False,
+            )
+            self._task = self._bar.add_task("run", total=duration_s, rtf="", cap="")
+            self._bar.start()
+
+    def update(self, t_s: float, captured: int) -> None:
+        if self._fn is not None:
+            self._fn(t_s, self._duration, captured, self._n_targets)
+        if self._bar is not None:
+            wall = time.perf_counter() - self._wall0
+            rtf = f"{t_s / wall:.1f}x" if wall > 0 else ""
+            self._bar.update(
+                self._task, completed=t_s, rtf=rtf, cap=f"{captured}/{self._n_targets}"
+            )
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.stop()
+
+
+def sim(
+    scenario: Scenario | str | Path,
+    overrides: Sequence[str] = (),
+    stop: threading.Event | None = None,
+    host: str = "127.0.0.1",
+    speed: float = 1.0,
+    gcs: bool = True,
+    physics: str = "fmu",
+    tlog: Path | None = None,
+    print_fn: Callable[[str], None] = print,
+) -> None:
+    """Start only the simulated vehicles, in real time, on PX4's port layout (``encircle sim``)."""
+    from bridge.ports import PortPlan
+    from bridge.simulator import Simulator
+
+    scn = _load(scenario, None, None, overrides)
+    stop = stop or threading.Event()
+    plan = PortPlan.from_scenario(scn.mavlink, scn.n_vehicles, host=host, gcs=gcs)
+    simulator = Simulator(
+        _vehicle_specs(scn),
+        physics_step_s=scn.timing.physics_step_s,
+        mission_period_s=scn.mission_period_s,
+        mode="realtime",
+        flavour=scn.link.flavour if scn.link.flavour != "encircle" else "px4",
+        ports=plan,
+        physics=physics,
+        tlog_path=tlog,
+        signing_key=resolve_signing_key(scn),
+        gcs_link=gcs,
+        home_lat_deg=scn.mavlink.home_lat_deg,
+        home_lon_deg=scn.mavlink.home_lon_deg,
+        home_alt_m=scn.mavlink.home_alt_m,
+        realtime_speed=speed,
+    )
+    try:
+        print_fn(simulator.port_table())
+        print_fn("simulating in real time; Ctrl-C stops")
+        simulator.run_realtime(stop)
+    finally:
+        simulator.close()
+
+
+def fly(
+    scenario: Scenario | str | Path,
+    connect: Sequence[str] = (),
+    flavour: str | None = None,
+    out_dir: Path | None = None,
+    overrides: Sequence[str] = (),
+    stop: threading.Event | None = None,
+    duration_s: float | None = None,
+) -> dict[str, Any]:
+    """Run only the mission against external vehicles, one address per scenario vehicle.
+
+    Metrics are evaluated on telemetry (there are no true states here).
+    """
+    from mission.link import FleetLink
+
+    scn = _load(scenario, None, duration_s, overrides)
+    stop = stop or threading.Event()
+    addresses = list(connect) or [v.connect or "" for v in scn.vehicles]
+    if len(addresses) != scn.n_vehicles or not all(addresses):
+        raise ScenarioError(
+            f"{scn.name}: fly needs one address per vehicle ({scn.n_vehicles}), "
+            f"got {len([a for a in addresses if a])}: use --connect or vehicles[].connect"
+        )
+    flavours = [flavour or v.flavour or "px4" for v in scn.vehicles]
+    rngs = _rngs(scn.seed)
+    spots = parking_spots(scn)
+    mission, metrics, _ = _mission_and_metrics(scn, rngs["mission"], spots)
+    out = Path(out_dir) if out_dir else default_out_dir(Path(scn.name))
+    writer = RunWriter(out, scn.ids, [v.role for v in scn.vehicles])
+    writer.write_scenario(dump(scn))
+    origins = scn.start_positions_enu_m()
+    origins[:, 2] = 0.0
+    link = FleetLink(
+        addresses,
+        flavour=flavours,
+        lockstep=False,
+        signing_key=resolve_signing_key(scn),
+        origin_offsets_enu=origins,
+    )
+    summary: dict[str, Any] = {"scenario": scn.name, "seed": scn.seed, "complete": False}
+    wall0 = time.perf_counter()
+    t = 0.0
+    try:
+        link.connect(timeout_s=30.0)
+        link.start(takeoff_alt_m=float(np.min(scn.start_positions_enu_m()[:, 2])) or 5.0)
+        period = scn.mission_period_s
+        next_t = time.perf_counter()
+        while t < scn.timing.duration_s and not stop.is_set():
+            link.receive()
+            states = link.states_enu
+            sp = mission.tick(t, states, link.alive)
+            link.send_setpoints(sp.pos_enu, sp.vel_enu, sp.yaw_rad)
+            metrics.update(np.array([t]), states[None], mission.teams())
+            writer.events(mission.drain_events())
+            writer.sample(t, states, sp.pos_enu, ["offboard"] * scn.n_vehicles)
+            next_t += period
+            time.sleep(max(0.0, next_t - time.perf_counter()))
+            t = time.perf_counter() - wall0
+        summary["complete"] = not stop.is_set()
+    finally:
+        link.close()
+        summary["sim_time_s"] = t
+        summary["wall_time_s"] = time.perf_counter() - wall0
+        summary.update(metrics.summary())
+        summary["success"] = bool(
+            summary["complete"]
+            and summary.get("collisions", 1) == 0
+            and all(tt.get("herded_s") is not None for tt in summary.get("targets", []))
+        )
+        writer.summary(summary)
+        writer.close()
+    return summary
+
+
+def initial_positions(scn: Scenario) -> FloatArray:
+    """Start positions (n, 3) ENU [m] (a convenience for tests and plots)."""
+    return scn.start_state()[:, POS]
