@@ -385,8 +385,10 @@ def _checks(scn: Scenario) -> Iterator[tuple[str, str]]:
     # mission
     if mi.capture_tolerance_m >= mi.rho_star_m:
         yield "mission.capture_tolerance_m", f"expected less than rho_star_m ({mi.rho_star_m:g})"
-    if outside_arena(mi.endpoint_enu_m) or mi.endpoint_enu_m[2] <= 0.0:
-        yield "mission.endpoint_enu_m", f"outside the arena inside its margin ({box}) or z <= 0"
+    if outside_arena(mi.endpoint_enu_m):
+        yield "mission.endpoint_enu_m", f"outside the arena inside its margin ({box})"
+    elif mi.endpoint_enu_m[2] <= 0.0:
+        yield "mission.endpoint_enu_m", f"expected z > 0, got {mi.endpoint_enu_m[2]:g}"
     elif clear.shape[1]:
         ce = _cylinder_clearance_m(np.array([mi.endpoint_enu_m]), scn)[0]
         if ce.min() < 0.0:
@@ -408,8 +410,10 @@ def _checks(scn: Scenario) -> Iterator[tuple[str, str]]:
             continue
         where = f"vehicles[{i}].spot_enu_m"
         p = np.array(v.spot_enu_m)
-        if outside_arena(p) or p[2] < radii[i]:
-            yield where, f"outside the arena inside its margin ({box}) or below the body radius"
+        if outside_arena(p):
+            yield where, f"outside the arena inside its margin ({box})"
+        elif p[2] < radii[i]:
+            yield where, f"z = {p[2]:g} m is below the body radius {radii[i]:g} m"
         elif clear.shape[1]:
             cs = _cylinder_clearance_m(p[None, :], scn)[0]
             if cs.min() < radii[i]:
