@@ -1,0 +1,896 @@
+"""The mission's decision logic: one software agent per UAV plus the target vehicles' behaviour.
+
+:class:`Mission` holds every agent's state and is stepped once per mission period by the runner
+with the fleet states (from telemetry). Each searcher agent runs Algorithm 1 of the paper:
+
+1. search (``search.py``) until it detects a target within the detection radius, then it is the
+   target's (temporary) leader: it broadcasts the target information and computes its own cost;
+2. every informed free searcher computes its cost (eq. 23-26, ``allocation.py``) and answers with
+   a bid; the leader offers the slots to the three cheapest bidders; a searcher accepts the first
+   offer it receives and declines any other (one target at a time);
+3. members fly their formation slots (eq. 27, ``formation.py``) about the team's shared estimate
+   of the target, which every member that keeps the target in track (within ``track_radius_m``)
+   refreshes over the radio;
+4. when all four have reported being within ``capture_tolerance_m`` of their slots for
+   ``capture_hold_s``, the leader declares the target captured and the formation herds it to its
+   parking spot, then holds it there.
+
+Agents act only on what the radio (``radio.py``) delivered. Every request is repeated until it is
+answered (information every ``rebroadcast_s``, offers after ``offer_timeout_s``), so a lost
+message delays the allocation and never breaks it. Targets are driven by ``targets.py``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mission.allocation import CostWeights, allocation_cost, select_lowest
+from mission.fleet import POS, VEL, FloatArray, check_shape
+from mission.formation import (
+    assign_slots,
+    herding_alpha,
+    herding_directions,
+    parking_spots,
+    slot_directions,
+)
+from mission.radio import Radio
+from mission.search import (
+    coverage_path,
+    path_arclength,
+    path_point,
+    random_waypoints,
+    spread_along_path,
+)
+from mission.targets import TargetParams, draw_waypoints, flight_box, target_velocity
+from mission.teams import Phase, TeamInfo
+
+AvoidFn = Callable[[FloatArray, FloatArray, FloatArray, FloatArray], tuple[FloatArray, FloatArray]]
+
+SEARCHER = "searcher"
+TARGET = "target"
+
+
+def _tetra_k() -> tuple[float, ...]:
+    return (0.0, 109.47122063449069, 109.47122063449069, 109.47122063449069)
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    """Everything the decision logic needs (SI units, world frame ENU).
+
+    Attributes
+    ----------
+    roles, names : tuple of str, length n
+        ``"searcher"`` or ``"target"`` per vehicle, and display names.
+    max_speed_mps, body_radius_m : ndarray, shape (n,)
+        Per vehicle.
+    arena_min_enu_m, arena_max_enu_m : ndarray, shape (3,)
+        Arena bounds, margin included [m].
+    spots_enu_m : ndarray, shape (n_targets, 3), optional
+        Parking spot per target (targets in fleet order); NaN rows, or ``None`` for all, are
+        filled by :func:`mission.formation.parking_spots` about ``endpoint_enu_m``.
+    endpoint_enu_m : ndarray, shape (3,)
+        The shared herding endpoint (paper: [0, 0, 5]).
+    rho_star_m, detection_radius_m : float
+        Encirclement radius and detection radius (Table III: 3 m each).
+    track_radius_m : float or None
+        Distance out to which a UAV that already has a target keeps it in track
+        (default twice the detection radius: members sit at rho* = the detection radius).
+    comm_range_m, radio_latency_s, radio_loss : float
+        Simulated radio.
+    k1, k2, k3, k4, k5, gamma, epsilon : float
+        Cost weights of eq. 23-25.
+    capture_tolerance_m, capture_hold_s : float
+        Capture criterion (each member within the tolerance of its slot for the hold time).
+    search : str
+        ``"coverage"`` (default) or ``"random"``.
+    lane_spacing_m : float or None
+        Coverage lane and layer spacing (default twice the detection radius).
+    search_speed_mps : float or None
+        Patrol speed (default each searcher's max speed).
+    target_* : float
+        Target behaviour, see :mod:`mission.targets`.
+    dt_s : float
+        Mission period [s] (used for the first tick).
+    """
+
+    roles: tuple[str, ...]
+    names: tuple[str, ...]
+    max_speed_mps: FloatArray
+    body_radius_m: FloatArray
+    arena_min_enu_m: FloatArray
+    arena_max_enu_m: FloatArray
+    spots_enu_m: FloatArray | None = None
+    endpoint_enu_m: FloatArray = field(default_factory=lambda: np.array([0.0, 0.0, 5.0]))
+    rho_star_m: float = 3.0
+    detection_radius_m: float = 3.0
+    track_radius_m: float | None = None
+    comm_range_m: float = float("inf")
+    radio_latency_s: float = 0.0
+    radio_loss: float = 0.0
+    k1: float = 1.0
+    k2: float = 0.1
+    k3: float = 1.0
+    k4: float = 1.0
+    k5: float = 1.0
+    gamma: float = 1.0
+    epsilon: float = 1.0
+    capture_tolerance_m: float = 0.3
+    capture_hold_s: float = 3.0
+    search: str = "coverage"
+    lane_spacing_m: float | None = None
+    search_speed_mps: float | None = None
+    target_sensing_range_m: float = 6.0
+    target_flee_speed_mps: float = 8.0
+    target_wander_speed_mps: float = 4.0
+    target_alt_min_m: float = 4.0
+    target_alt_max_m: float = 40.0
+    dt_s: float = 0.05
+    slot_k_deg: tuple[float, ...] = field(default_factory=_tetra_k)
+    slot_m_deg: tuple[float, ...] = (0.0, 0.0, 120.0, 240.0)
+    herd_alpha_max: float = 0.35
+    herd_saturation_m: float = 10.0
+    approach_gain_per_s: float = 1.5
+    park_radius_m: float = 1.0
+    park_hold_s: float = 5.0
+    rebroadcast_s: float = 1.0
+    bid_window_s: float = 0.3
+    offer_timeout_s: float = 1.0
+    offer_retries: int = 5
+    member_timeout_s: float = 5.0
+    lost_track_s: float = 30.0
+    ground_clearance_m: float = 1.0
+
+    @property
+    def weights(self) -> CostWeights:
+        """The cost weights as one record."""
+        return CostWeights(self.k1, self.k2, self.k3, self.k4, self.k5, self.gamma, self.epsilon)
+
+    @property
+    def team_size(self) -> int:
+        """Slots per formation (leader included)."""
+        return len(self.slot_k_deg)
+
+
+@dataclass
+class Setpoints:
+    """Commands for every vehicle (ENU): position [m], velocity feed-forward [m/s], yaw [rad]."""
+
+    pos_enu: FloatArray
+    vel_enu: FloatArray
+    yaw_rad: FloatArray
+
+
+@dataclass
+class _Lead:
+    """A leader's bookkeeping for its target."""
+
+    target: int
+    detected_s: float
+    own_cost: float
+    phase: Phase = Phase.RECRUITING
+    members: dict[int, int] = field(default_factory=dict)  # uav -> slot (leader: 0)
+    costs: dict[int, float] = field(default_factory=dict)  # accepted members' costs
+    bids: dict[int, tuple[float, float]] = field(default_factory=dict)  # uav -> (cost, t)
+    offers: dict[int, tuple[float, int]] = field(default_factory=dict)  # uav -> (t sent, tries)
+    ok_since: dict[int, float | None] = field(default_factory=dict)
+    first_info_s: float = 0.0
+    last_info_s: float = -np.inf
+    last_roster_s: float = -np.inf
+    roster_dirty: bool = True
+    complete_s: float | None = None
+    total_cost: float | None = None
+    near_spot_since: float | None = None
+
+
+@dataclass
+class _Member:
+    """A member's view of its team."""
+
+    target: int
+    leader: int
+    slot: int | None = None
+    phase: Phase = Phase.RECRUITING
+    joined_s: float = 0.0
+    roster_s: float = -np.inf
+    team: tuple[int, ...] = ()
+
+
+class Mission:
+    """All agents of one mission.
+
+    Parameters
+    ----------
+    cfg : MissionConfig
+    rng : numpy.random.Generator
+        Seeds the search, the cost draws, the radio losses and the targets' wandering.
+    avoid : callable, optional
+        ``avoid(pos (n,3), vel (n,3), desired_pos (n,3), desired_vel (n,3)) -> (pos_sp, vel_sp)``,
+        applied to every vehicle's desired setpoint.
+    """
+
+    def __init__(
+        self, cfg: MissionConfig, rng: np.random.Generator, avoid: AvoidFn | None = None
+    ) -> None:
+        n = len(cfg.roles)
+        bad = [r for r in cfg.roles if r not in (SEARCHER, TARGET)]
+        if bad:
+            raise ValueError(f"roles: expected 'searcher' or 'target', got {bad[0]!r}")
+        if cfg.search not in ("coverage", "random"):
+            raise ValueError(f"search: expected 'coverage' or 'random', got {cfg.search!r}")
+        if len(cfg.names) != n:
+            raise ValueError(f"names: expected {n} names, got {len(cfg.names)}")
+        self.cfg = cfg
+        self.n = n
+        self._rng = rng
+        self._avoid = avoid
+        self._vmax = check_shape("max_speed_mps", cfg.max_speed_mps, (n,))
+        self._lo = check_shape("arena_min_enu_m", cfg.arena_min_enu_m, (3,))
+        self._hi = check_shape("arena_max_enu_m", cfg.arena_max_enu_m, (3,))
+        self.searchers = np.array([i for i, r in enumerate(cfg.roles) if r == SEARCHER], dtype=int)
+        self.targets = np.array([i for i, r in enumerate(cfg.roles) if r == TARGET], dtype=int)
+        self._radio = Radio(n, cfg.comm_range_m, cfg.radio_latency_s, cfg.radio_loss, rng)
+        self._dirs = slot_directions(np.radians(cfg.slot_k_deg), np.radians(cfg.slot_m_deg))
+        self._track_r = cfg.track_radius_m or 2.0 * cfg.detection_radius_m
+        self._tparams = [
+            TargetParams(
+                sensing_range_m=cfg.target_sensing_range_m,
+                flee_speed_mps=cfg.target_flee_speed_mps,
+                wander_speed_mps=cfg.target_wander_speed_mps,
+                max_speed_mps=float(self._vmax[j]),
+                alt_min_m=cfg.target_alt_min_m,
+                alt_max_m=cfg.target_alt_max_m,
+            )
+            for j in self.targets
+        ]
+        self.spots = self._make_spots()
+        self._spot_of = {int(j): self.spots[q] for q, j in enumerate(self.targets)}
+        # Agent state.
+        self._mode: dict[int, str] = {int(i): "search" for i in self.searchers}
+        self._lead: dict[int, _Lead] = {}
+        self._member: dict[int, _Member] = {}
+        self._est: dict[int, dict[int, tuple[FloatArray, FloatArray, float]]] = {
+            int(i): {} for i in self.searchers
+        }
+        self._known_leader: dict[int, dict[int, tuple[int, float]]] = {
+            int(i): {} for i in self.searchers
+        }
+        self._alive = np.ones(n, dtype=bool)
+        self._events: list[dict[str, Any]] = []
+        self._t_prev: float | None = None
+        self._search_ready = False
+        self._path = np.zeros((2, 3))
+        self._path_s = np.zeros(2)
+        self._progress: dict[int, float] = {}
+        self._waypoint: dict[int, FloatArray] = {}
+        self._twp: FloatArray = np.zeros((len(self.targets), 3))
+        self._carrot: FloatArray | None = None
+
+    # ------------------------------------------------------------------ public API
+
+    def tick(
+        self, t_s: float, states_enu: FloatArray, alive: np.ndarray | None = None
+    ) -> Setpoints:
+        """Advance every agent to ``t_s`` and return the setpoints of all vehicles.
+
+        Parameters
+        ----------
+        t_s : float
+            Simulated time [s].
+        states_enu : ndarray, shape (n, 12)
+            Fleet states (see :mod:`mission.fleet`).
+        alive : ndarray of bool, shape (n,), optional
+            False for a vehicle whose link went silent.
+
+        Returns
+        -------
+        Setpoints
+        """
+        x = check_shape("states_enu", states_enu, (self.n, 12))
+        pos, vel = x[:, POS], x[:, VEL]
+        dt = self.cfg.dt_s if self._t_prev is None else max(t_s - self._t_prev, 0.0)
+        self._t_prev = t_s
+        if not self._search_ready:
+            self._init_search(pos)
+        now_alive = np.ones(self.n, dtype=bool) if alive is None else np.asarray(alive, bool)
+        for gone in np.flatnonzero(self._alive & ~now_alive):
+            self._on_silent(t_s, int(gone), pos)
+        self._alive = self._alive & now_alive
+        for receiver, msg in self._radio.deliver(t_s, pos, self._alive):
+            if self._mode.get(receiver) is not None and self._alive[receiver]:
+                self._handle(t_s, receiver, msg, pos)
+        self._observe(t_s, pos, vel)
+        for leader in sorted(self._lead):
+            if leader in self._lead:
+                self._lead_step(t_s, leader, pos)
+        for member in sorted(self._member):
+            if member in self._member:
+                self._member_step(t_s, member, pos)
+        des_p, des_v = self._desired(t_s, dt, pos, vel)
+        if self._avoid is not None:
+            des_p, des_v = self._avoid(pos, vel, des_p, des_v)
+        return Setpoints(
+            np.asarray(des_p, dtype=np.float64),
+            np.asarray(des_v, dtype=np.float64),
+            np.zeros(self.n),
+        )
+
+    def teams(self) -> list[TeamInfo]:
+        """One record per target (fleet order), as the mission currently sees it."""
+        out = []
+        for j in self.targets:
+            j = int(j)
+            leads = [(lead.detected_s, i) for i, lead in self._lead.items() if lead.target == j]
+            spot = self._spot_of[j].copy()
+            if not leads:
+                out.append(TeamInfo(target=j, spot_enu=spot))
+                continue
+            _, leader = min(leads)
+            lead = self._lead[leader]
+            order = sorted(lead.members.items(), key=lambda kv: kv[1])
+            members = tuple(u for u, _ in order)
+            offs = self._slot_offsets(lead.phase, self._estimate(leader, j, self._t_prev or 0.0))
+            out.append(
+                TeamInfo(
+                    target=j,
+                    spot_enu=spot,
+                    phase=lead.phase,
+                    leader=leader,
+                    members=members,
+                    slot_offsets_enu=offs[[s for _, s in order]],
+                    detected_s=lead.detected_s,
+                    allocated_s=lead.complete_s,
+                    total_cost=lead.total_cost,
+                )
+            )
+        return out
+
+    def drain_events(self) -> list[dict[str, Any]]:
+        """Decision-log records since the last call, oldest first."""
+        ev, self._events = self._events, []
+        return ev
+
+    @property
+    def radio(self) -> Radio:
+        """The simulated radio (for counters in reports)."""
+        return self._radio
+
+    # ------------------------------------------------------------------ setup
+
+    def _make_spots(self) -> FloatArray:
+        cfg = self.cfg
+        q = len(self.targets)
+        given = (
+            np.full((q, 3), np.nan)
+            if cfg.spots_enu_m is None
+            else check_shape("spots_enu_m", cfg.spots_enu_m, (q, 3)).copy()
+        )
+        missing = np.flatnonzero(np.isnan(given).any(axis=1))
+        if missing.size:
+            auto = parking_spots(
+                check_shape("endpoint_enu_m", cfg.endpoint_enu_m, (3,)),
+                int(missing.size),
+                2.0 * cfg.rho_star_m + 2.0,
+                self._lo,
+                self._hi,
+                cfg.rho_star_m + cfg.ground_clearance_m,
+            )
+            given[missing] = auto
+        return given
+
+    def _search_box(self) -> tuple[FloatArray, FloatArray]:
+        r = self.cfg.lane_spacing_m or 2.0 * self.cfg.detection_radius_m
+        params = TargetParams(
+            alt_min_m=self.cfg.target_alt_min_m, alt_max_m=self.cfg.target_alt_max_m
+        )
+        lo, hi = flight_box(self._lo, self._hi, params)
+        lo, hi = lo.copy(), hi.copy()
+        lo[:2] += 0.5 * r - params.margin_m
+        hi[:2] -= 0.5 * r - params.margin_m
+        lo[2] = max(lo[2], self._lo[2] + self.cfg.ground_clearance_m)
+        return lo, np.maximum(hi, lo)
+
+    def _init_search(self, pos: FloatArray) -> None:
+        self._search_ready = True
+        lo, hi = self._search_box()
+        ids = [int(i) for i in self.searchers]
+        if self.cfg.search == "coverage":
+            spacing = self.cfg.lane_spacing_m or 2.0 * self.cfg.detection_radius_m
+            self._path = coverage_path(lo, hi, spacing)
+            self._path_s = path_arclength(self._path)
+            start = spread_along_path(pos[ids], self._path, self._path_s)
+            self._progress = {i: float(s) for i, s in zip(ids, start, strict=True)}
+        else:
+            wps = random_waypoints(len(ids), lo, hi, self._rng)
+            self._waypoint = {i: wps[k] for k, i in enumerate(ids)}
+        q = len(self.targets)
+        if q:
+            self._twp = np.stack(
+                [draw_waypoints(1, self._lo, self._hi, p, self._rng)[0] for p in self._tparams]
+            )
+        self._carrot = pos[self.targets].copy()
+
+    # ------------------------------------------------------------------ helpers
+
+    def _log(self, t_s: float, kind: str, **fields: Any) -> None:
+        self._events.append({"t_s": float(t_s), "kind": kind, **fields})
+
+    def _send(self, t_s: float, src: int, to: list[int] | int | None, **msg: Any) -> None:
+        dst = [to] if isinstance(to, int) else to
+        self._radio.send(t_s, src, dst, {"src": src, **msg})
+
+    def _estimate(self, i: int, j: int, t_s: float) -> tuple[FloatArray, FloatArray] | None:
+        e = self._est[i].get(j)
+        if e is None:
+            return None
+        p, v, t_obs = e
+        return p + v * (t_s - t_obs), v
+
+    def _store(self, i: int, j: int, p: FloatArray, v: FloatArray, t_obs: float) -> None:
+        old = self._est[i].get(j)
+        if old is None or t_obs >= old[2]:
+            self._est[i][j] = (np.array(p, dtype=np.float64), np.array(v, dtype=np.float64), t_obs)
+
+    def _slot_offsets(
+        self, phase: Phase, est: tuple[FloatArray, FloatArray] | None, target: int | None = None
+    ) -> FloatArray:
+        rho = self.cfg.rho_star_m
+        if est is None or phase not in (Phase.HERDING, Phase.PARKED) or target is None:
+            if est is not None and target is None:
+                pass
+            return np.asarray(rho * self._dirs, dtype=np.float64)
+        disp = self._spot_of[target] - est[0]
+        alpha = herding_alpha(disp, self.cfg.herd_alpha_max, self.cfg.herd_saturation_m)
+        return np.asarray(rho * herding_directions(self._dirs, disp, alpha), dtype=np.float64)
+
+    def _team_slot_goal(
+        self, i: int, j: int, slot: int, phase: Phase, t_s: float
+    ) -> tuple[FloatArray, FloatArray] | None:
+        est = self._estimate(i, j, t_s)
+        if est is None:
+            return None
+        offs = self._slot_offsets(phase, est, j)
+        goal = est[0] + offs[slot]
+        goal[2] = max(goal[2], self._lo[2] + self.cfg.ground_clearance_m)
+        return goal, est[1]
+
+    def _free(self, i: int) -> bool:
+        return self._mode.get(i) == "search" and bool(self._alive[i])
+
+    # ------------------------------------------------------------------ messages
+
+    def _handle(self, t_s: float, i: int, msg: dict[str, Any], pos: FloatArray) -> None:
+        kind = msg["type"]
+        j = int(msg["target"])
+        src = int(msg["src"])
+        if kind in ("info", "track"):
+            self._store(i, j, msg["pos"], msg["vel"], float(msg["t_obs"]))
+        if kind == "info":
+            leader, det = int(msg["leader"]), float(msg["detected_s"])
+            self._known_leader[i][j] = (leader, det)
+            lead = self._lead.get(i)
+            if lead is not None and lead.target == j and leader != i:
+                if (det, leader) < (lead.detected_s, i):
+                    self._disband(t_s, i, reason="yielded")
+                else:
+                    self._send_info(t_s, i, to=leader)
+                    return
+            if self._free(i):
+                cost = float(
+                    allocation_cost(
+                        pos[[i]],
+                        np.asarray(msg["pos"]),
+                        self.cfg.detection_radius_m,
+                        self._vmax[i],
+                        float(self._vmax[j]),
+                        self.cfg.weights,
+                        self._rng,
+                    )[0]
+                )
+                self._send(t_s, i, leader, type="bid", target=j, cost=cost)
+        elif kind == "bid":
+            lead = self._lead.get(i)
+            if lead is not None and lead.target == j and src not in lead.members:
+                lead.bids[src] = (float(msg["cost"]), t_s)
+                self._log(t_s, "bid", uav=src, target=j, leader=i, cost=float(msg["cost"]))
+        elif kind == "offer":
+            mem = self._member.get(i)
+            if self._free(i):
+                self._mode[i] = "member"
+                self._member[i] = _Member(target=j, leader=src, joined_s=t_s)
+                self._send(t_s, i, src, type="accept", target=j)
+            elif mem is not None and mem.target == j and mem.leader == src:
+                self._send(t_s, i, src, type="accept", target=j)
+            else:
+                self._send(t_s, i, src, type="decline", target=j)
+                self._log(t_s, "declined", uav=i, target=j, leader=src)
+        elif kind == "accept":
+            self._on_accept(t_s, i, src, j, pos)
+        elif kind == "decline":
+            lead = self._lead.get(i)
+            if lead is not None and lead.target == j:
+                lead.offers.pop(src, None)
+                lead.bids.pop(src, None)
+        elif kind == "release":
+            mem = self._member.get(i)
+            if mem is not None and mem.target == j and mem.leader == src:
+                self._to_search(t_s, i, "released")
+        elif kind == "roster":
+            self._known_leader[i][j] = (src, float(msg["detected_s"]))
+            mem = self._member.get(i)
+            if mem is None or mem.target != j:
+                return
+            team = dict(msg["members"])
+            if i in team:
+                mem.leader = src
+                mem.slot = int(team[i])
+                mem.phase = Phase(msg["phase"])
+                mem.roster_s = t_s
+                mem.team = tuple(int(u) for u in team)
+            elif mem.leader == src and t_s - mem.joined_s > 2.0 * self.cfg.rebroadcast_s:
+                self._to_search(t_s, i, "released")
+        elif kind == "status":
+            lead = self._lead.get(i)
+            if lead is not None and lead.target == j and src in lead.members:
+                self._note_status(lead, src, bool(msg["ok"]), float(msg["t_ok"]))
+
+    def _on_accept(self, t_s: float, leader: int, uav: int, j: int, pos: FloatArray) -> None:
+        lead = self._lead.get(leader)
+        if lead is None or lead.target != j:
+            self._send(t_s, leader, uav, type="release", target=j)
+            return
+        if uav in lead.members:
+            return
+        if len(lead.members) >= self.cfg.team_size:
+            self._send(t_s, leader, uav, type="release", target=j)
+            return
+        cost = lead.bids.get(uav, (np.nan, t_s))[0]
+        lead.offers.pop(uav, None)
+        lead.bids.pop(uav, None)
+        lead.members[uav] = -1
+        lead.costs[uav] = cost
+        self._assign(t_s, leader, pos)
+        self._log(t_s, "assigned", uav=uav, target=j, leader=leader, cost=cost,
+                  slot=lead.members[uav])  # fmt: skip
+        if len(lead.members) == self.cfg.team_size and lead.phase == Phase.RECRUITING:
+            lead.phase = Phase.PURSUING
+            lead.complete_s = t_s
+            lead.total_cost = float(sum(lead.costs.values()))
+            self._log(t_s, "team_complete", target=j, leader=leader,
+                      members=sorted(lead.members, key=lead.members.__getitem__),
+                      total_cost=lead.total_cost)  # fmt: skip
+
+    def _assign(self, t_s: float, leader: int, pos: FloatArray) -> None:
+        """Leader on slot 0; the others on slots 1.. for least total path length."""
+        lead = self._lead[leader]
+        lead.members[leader] = 0
+        others = sorted(u for u in lead.members if u != leader)
+        est = self._estimate(leader, lead.target, t_s)
+        centre = pos[lead.target] if est is None else est[0]
+        slots = centre + self._slot_offsets(Phase.PURSUING, None)[1:]
+        perm = assign_slots(pos[others], slots) if others else np.zeros(0, dtype=int)
+        for u, s in zip(others, perm, strict=True):
+            lead.members[u] = int(s) + 1
+        for u in lead.members:
+            lead.ok_since.setdefault(u, None)
+        lead.roster_dirty = True
+
+    def _note_status(self, lead: _Lead, uav: int, ok: bool, t_ok: float) -> None:
+        if not ok:
+            lead.ok_since[uav] = None
+        elif lead.ok_since.get(uav) is None:
+            lead.ok_since[uav] = t_ok
+
+    # ------------------------------------------------------------------ per-agent steps
+
+    def _observe(self, t_s: float, pos: FloatArray, vel: FloatArray) -> None:
+        if self.targets.size == 0 or self.searchers.size == 0:
+            return
+        s_ids, t_ids = self.searchers, self.targets
+        d = np.linalg.norm(pos[s_ids][:, None, :] - pos[t_ids][None, :, :], axis=2)
+        for a, i in enumerate(s_ids):
+            i = int(i)
+            if not self._alive[i]:
+                continue
+            for b, j in enumerate(t_ids):
+                j = int(j)
+                if not self._alive[j]:
+                    continue
+                mine = self._my_target(i) == j
+                if d[a, b] <= self.cfg.detection_radius_m or (mine and d[a, b] <= self._track_r):
+                    self._store(i, j, pos[j], vel[j], t_s)
+                    if mine:
+                        team = self._team_of(i)
+                        self._send(t_s, i, [u for u in team if u != i], type="track",
+                                   target=j, pos=pos[j].copy(), vel=vel[j].copy(),
+                                   t_obs=t_s)  # fmt: skip
+                    elif self._free(i) and d[a, b] <= self.cfg.detection_radius_m:
+                        known = self._known_leader[i].get(j)
+                        if known is None or not self._alive[known[0]]:
+                            self._become_leader(t_s, i, j, pos)
+                        else:
+                            self._send(t_s, i, known[0], type="track", target=j,
+                                       pos=pos[j].copy(), vel=vel[j].copy(),
+                                       t_obs=t_s)  # fmt: skip
+
+    def _my_target(self, i: int) -> int | None:
+        if i in self._lead:
+            return self._lead[i].target
+        if i in self._member:
+            return self._member[i].target
+        return None
+
+    def _team_of(self, i: int) -> tuple[int, ...]:
+        if i in self._lead:
+            return tuple(self._lead[i].members)
+        mem = self._member.get(i)
+        if mem is None:
+            return ()
+        return mem.team or (mem.leader,)
+
+    def _become_leader(self, t_s: float, i: int, j: int, pos: FloatArray) -> None:
+        est = self._estimate(i, j, t_s)
+        assert est is not None
+        own = float(
+            allocation_cost(
+                pos[[i]], est[0], self.cfg.detection_radius_m, self._vmax[i],
+                float(self._vmax[j]), self.cfg.weights, self._rng,
+            )[0]
+        )  # fmt: skip
+        self._mode[i] = "lead"
+        lead = _Lead(target=j, detected_s=t_s, own_cost=own, first_info_s=t_s)
+        lead.members[i] = 0
+        lead.costs[i] = own
+        lead.ok_since[i] = None
+        self._lead[i] = lead
+        self._known_leader[i][j] = (i, t_s)
+        self._log(t_s, "detected", uav=i, target=j, pos=est[0].tolist(), cost=own)
+
+    def _send_info(self, t_s: float, i: int, to: int | None = None) -> None:
+        lead = self._lead[i]
+        est = self._estimate(i, lead.target, t_s)
+        if est is None:
+            return
+        self._send(t_s, i, to, type="info", target=lead.target, leader=i,
+                   detected_s=lead.detected_s, pos=est[0].copy(), vel=est[1].copy(),
+                   t_obs=t_s)  # fmt: skip
+
+    def _lead_step(self, t_s: float, i: int, pos: FloatArray) -> None:
+        lead = self._lead[i]
+        cfg = self.cfg
+        j = lead.target
+        est_rec = self._est[i].get(j)
+        if est_rec is None or t_s - est_rec[2] > cfg.lost_track_s:
+            self._disband(t_s, i, reason="lost_target")
+            return
+        if len(lead.members) < cfg.team_size and t_s - lead.last_info_s >= cfg.rebroadcast_s:
+            self._send_info(t_s, i)
+            lead.last_info_s = t_s
+            self._log(t_s, "broadcast", uav=i, target=j)
+        # Offers: keep the pending ones alive, fill the free slots from the cheapest bids.
+        for u, (t_sent, tries) in list(lead.offers.items()):
+            if t_s - t_sent >= cfg.offer_timeout_s:
+                if tries >= cfg.offer_retries or not self._alive[u]:
+                    lead.offers.pop(u)
+                    lead.bids.pop(u, None)
+                    self._send(t_s, i, u, type="release", target=j)
+                else:
+                    lead.offers[u] = (t_s, tries + 1)
+                    self._send(t_s, i, u, type="offer", target=j)
+        if t_s - lead.first_info_s >= cfg.bid_window_s:
+            need = cfg.team_size - len(lead.members) - len(lead.offers)
+            pool = [u for u in lead.bids if u not in lead.offers and self._alive[u]]
+            if need > 0 and pool:
+                costs = np.array([lead.bids[u][0] for u in pool])
+                for u in select_lowest(np.array(pool), costs, need):
+                    u = int(u)
+                    lead.offers[u] = (t_s, 1)
+                    self._send(t_s, i, u, type="offer", target=j)
+                    self._log(t_s, "offer", uav=u, target=j, leader=i, cost=lead.bids[u][0])
+        # Own status and the capture / parking judgement.
+        goal = self._team_slot_goal(i, j, 0, lead.phase, t_s)
+        ok = goal is not None and np.linalg.norm(pos[i] - goal[0]) <= cfg.capture_tolerance_m
+        if not ok:
+            lead.ok_since[i] = None
+        elif lead.ok_since.get(i) is None:
+            lead.ok_since[i] = t_s
+        complete = len(lead.members) == cfg.team_size
+        if lead.phase == Phase.PURSUING and complete:
+            since = [lead.ok_since.get(u) for u in lead.members]
+            if all(s is not None and t_s - s >= cfg.capture_hold_s for s in since):
+                lead.phase = Phase.HERDING
+                lead.roster_dirty = True
+                members = sorted(lead.members, key=lead.members.__getitem__)
+                self._log(t_s, "captured", target=j, leader=i, members=members)
+                self._log(t_s, "herding", target=j, leader=i, spot=self._spot_of[j].tolist())
+        if lead.phase == Phase.HERDING:
+            est = self._estimate(i, j, t_s)
+            assert est is not None
+            if np.linalg.norm(est[0] - self._spot_of[j]) <= cfg.park_radius_m:
+                if lead.near_spot_since is None:
+                    lead.near_spot_since = t_s
+                elif t_s - lead.near_spot_since >= cfg.park_hold_s:
+                    lead.phase = Phase.PARKED
+                    lead.roster_dirty = True
+                    self._log(t_s, "parked", target=j, leader=i)
+            else:
+                lead.near_spot_since = None
+        if lead.roster_dirty or t_s - lead.last_roster_s >= cfg.rebroadcast_s:
+            self._send(t_s, i, [u for u in lead.members if u != i], type="roster", target=j,
+                       members=dict(lead.members), phase=str(lead.phase),
+                       detected_s=lead.detected_s)  # fmt: skip
+            lead.roster_dirty = False
+            lead.last_roster_s = t_s
+
+    def _member_step(self, t_s: float, i: int, pos: FloatArray) -> None:
+        mem = self._member[i]
+        if not self._alive[i]:
+            return
+        last = max(mem.roster_s, mem.joined_s)
+        if t_s - last > self.cfg.member_timeout_s:
+            self._to_search(t_s, i, "released")
+            return
+        if mem.slot is None:
+            return
+        goal = self._team_slot_goal(i, mem.target, mem.slot, mem.phase, t_s)
+        ok = goal is not None and np.linalg.norm(pos[i] - goal[0]) <= self.cfg.capture_tolerance_m
+        self._send(t_s, i, mem.leader, type="status", target=mem.target, ok=bool(ok),
+                   t_ok=t_s)  # fmt: skip
+
+    def _to_search(self, t_s: float, i: int, kind: str) -> None:
+        mem = self._member.pop(i, None)
+        self._mode[i] = "search"
+        if mem is not None:
+            self._log(t_s, kind, uav=i, target=mem.target, leader=mem.leader)
+
+    def _disband(self, t_s: float, i: int, reason: str) -> None:
+        lead = self._lead.pop(i)
+        for u in list(lead.members) + list(lead.offers):
+            if u != i:
+                self._send(t_s, i, u, type="release", target=lead.target)
+        self._known_leader[i].pop(lead.target, None)
+        self._mode[i] = "search"
+        self._log(t_s, reason, uav=i, target=lead.target)
+
+    def _on_silent(self, t_s: float, i: int, pos: FloatArray) -> None:
+        """Vehicle ``i`` went silent: free its slot for a spare, hand over a lead."""
+        if i in self._member:
+            mem = self._member.pop(i)
+            lead = self._lead.get(mem.leader)
+            if lead is not None and i in lead.members:
+                self._drop_member(t_s, mem.leader, i, pos)
+        elif i in self._lead:
+            lead = self._lead.pop(i)
+            self._log(t_s, "lost_member", uav=i, target=lead.target, leader=i, slot=0)
+            heirs = sorted((s, u) for u, s in lead.members.items() if u != i and self._alive[u])
+            heirs = [(s, u) for s, u in heirs if s >= 0]
+            if not heirs:
+                return
+            _, heir = heirs[0]
+            self._member.pop(heir, None)
+            lead.members.pop(i)
+            lead.costs.pop(i, None)
+            lead.ok_since.pop(i, None)
+            self._mode[heir] = "lead"
+            self._lead[heir] = lead
+            self._demote(t_s, lead)
+            self._assign(t_s, heir, pos)
+            for u in lead.members:
+                if u in self._member:
+                    self._member[u].leader = heir
+            self._log(t_s, "reassigned", uav=heir, target=lead.target, leader=heir, slot=0)
+        self._mode.pop(i, None)
+
+    def _drop_member(self, t_s: float, leader: int, u: int, pos: FloatArray) -> None:
+        lead = self._lead[leader]
+        slot = lead.members.pop(u)
+        lead.costs.pop(u, None)
+        lead.ok_since.pop(u, None)
+        self._log(t_s, "lost_member", uav=u, target=lead.target, leader=leader, slot=slot)
+        self._demote(t_s, lead)
+        lead.roster_dirty = True
+
+    def _demote(self, t_s: float, lead: _Lead) -> None:
+        if lead.phase != Phase.RECRUITING:
+            lead.phase = Phase.RECRUITING
+            lead.complete_s = None
+            lead.total_cost = None
+        lead.first_info_s = t_s
+        lead.last_info_s = -np.inf
+        lead.near_spot_since = None
+        lead.roster_dirty = True
+
+    # ------------------------------------------------------------------ setpoints
+
+    def _desired(
+        self, t_s: float, dt: float, pos: FloatArray, vel: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        cfg = self.cfg
+        des_p = pos.copy()
+        des_v = np.zeros_like(vel)
+        goals: dict[int, tuple[FloatArray, FloatArray]] = {}
+        for i in self._lead:
+            g = self._team_slot_goal(i, self._lead[i].target, 0, self._lead[i].phase, t_s)
+            if g is not None:
+                goals[i] = g
+        for i, mem in self._member.items():
+            if mem.slot is not None:
+                g = self._team_slot_goal(i, mem.target, mem.slot, mem.phase, t_s)
+            else:
+                e = self._estimate(i, mem.target, t_s)
+                g = None if e is None else (e[0] + self.cfg.rho_star_m * self._dirs[0], e[1])
+            if g is not None:
+                goals[i] = g
+        searching = [int(i) for i in self.searchers if self._alive[i] and int(i) not in goals]
+        if searching:
+            sp, sv = self._search_setpoints(searching, dt, pos)
+            for k, i in enumerate(searching):
+                goals[i] = (sp[k], sv[k])
+        k_p = cfg.approach_gain_per_s
+        for i, (goal, goal_v) in goals.items():
+            v = goal_v + k_p * (goal - pos[i])
+            des_p[i] = goal
+            des_v[i] = _sat(v, float(self._vmax[i]))
+        self._target_setpoints(dt, pos, des_p, des_v)
+        silent = ~self._alive
+        des_p[silent] = pos[silent]
+        des_v[silent] = 0.0
+        return des_p, des_v
+
+    def _search_setpoints(
+        self, ids: list[int], dt: float, pos: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        cfg = self.cfg
+        speed = np.array(
+            [cfg.search_speed_mps or float(self._vmax[i]) for i in ids], dtype=np.float64
+        )
+        p = pos[ids]
+        if cfg.search == "coverage":
+            s = np.array([self._progress[i] for i in ids])
+            here, _ = path_point(self._path, self._path_s, s)
+            close = np.linalg.norm(p - here, axis=1) <= max(2.0, 0.15 * float(speed.max()))
+            s = s + np.where(close, speed * dt, 0.0)
+            for i, si in zip(ids, s, strict=True):
+                self._progress[i] = float(si)
+            goal, tan = path_point(self._path, self._path_s, s)
+            return goal, np.where(close[:, None], tan * speed[:, None], 0.0)
+        lo, hi = self._search_box()
+        goal = np.stack([self._waypoint[i] for i in ids])
+        arrived = np.linalg.norm(goal - p, axis=1) <= max(2.0, 0.15 * float(speed.max()))
+        for k in np.flatnonzero(arrived):
+            self._waypoint[ids[k]] = random_waypoints(1, lo, hi, self._rng)[0]
+        goal = np.stack([self._waypoint[i] for i in ids])
+        to = goal - p
+        dist = np.linalg.norm(to, axis=1, keepdims=True)
+        return goal, to / np.maximum(dist, 1e-9) * speed[:, None]
+
+    def _target_setpoints(
+        self, dt: float, pos: FloatArray, des_p: FloatArray, des_v: FloatArray
+    ) -> None:
+        if self.targets.size == 0 or self._carrot is None:
+            return
+        pursuers = pos[self.searchers[self._alive[self.searchers]]]
+        for q, j in enumerate(self.targets):
+            params = self._tparams[q]
+            pt = pos[[j]]
+            if np.linalg.norm(self._twp[q] - pt[0]) <= params.arrive_m:
+                self._twp[q] = draw_waypoints(1, self._lo, self._hi, params, self._rng)[0]
+            v, _ = target_velocity(pt, self._twp[[q]], pursuers, self._lo, self._hi, params)
+            # A carrot that runs ahead at the commanded velocity, kept within 1 m of the target.
+            c = self._carrot[q] + v[0] * dt
+            off = c - pos[j]
+            dist = float(np.linalg.norm(off))
+            if dist > 1.0:
+                c = pos[j] + off / dist
+            self._carrot[q] = c
+            des_p[j] = c
+            des_v[j] = v[0]
+
+
+def _sat(v: FloatArray, limit: float) -> FloatArray:
+    n = float(np.linalg.norm(v))
+    return v if n <= limit or n == 0.0 else v * (limit / n)

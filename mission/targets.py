@@ -1,0 +1,153 @@
+"""The target vehicles' behaviour: wander, flee pursuers, stay inside the arena.
+
+The paper gives no target behaviour; ours (all parameters in :class:`TargetParams`):
+
+* Unpursued, a target flies towards a random waypoint (uniform in the arena shrunk by
+  ``margin_m``, altitude in ``[alt_min_m, alt_max_m]``) at ``wander_speed_mps`` and draws the next
+  waypoint from the injected generator when it is within 1 m.
+* A pursuer i at distance d_i < ``sensing_range_m`` (R) makes it flee::
+
+      v_flee = sat( 2 v_f sum_i (1 - d_i / R) u_i , v_f ),     u_i = (p_T - p_i) / d_i
+
+  so one pursuer at R/2 alone already gives the full flee speed v_f, and a pursuer at the
+  encirclement radius pushes harder the closer it is (the target settles where the pushes
+  balance, inside a balanced formation). ``sat`` caps the norm.
+* Any velocity component that would leave the arena (shrunk by ``margin_m``) or go below
+  ``alt_min_m`` is removed; the speed never exceeds ``min(v_f, max_speed)`` fleeing or
+  ``min(wander, max_speed)`` wandering.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mission.fleet import FloatArray, check_shape
+
+
+@dataclass(frozen=True)
+class TargetParams:
+    """Behaviour parameters of the targets (SI units, ENU)."""
+
+    sensing_range_m: float = 6.0
+    flee_speed_mps: float = 8.0
+    wander_speed_mps: float = 4.0
+    max_speed_mps: float = 16.0
+    alt_min_m: float = 4.0
+    alt_max_m: float = 40.0
+    margin_m: float = 2.0
+    arrive_m: float = 1.0
+
+
+def draw_waypoints(
+    count: int,
+    arena_min_enu_m: FloatArray,
+    arena_max_enu_m: FloatArray,
+    params: TargetParams,
+    rng: np.random.Generator,
+) -> FloatArray:
+    """``count`` wander waypoints, uniform in the target's flight box, shape (count, 3)."""
+    lo, hi = flight_box(arena_min_enu_m, arena_max_enu_m, params)
+    return np.asarray(rng.uniform(lo, hi, size=(count, 3)), dtype=np.float64)
+
+
+def flight_box(
+    arena_min_enu_m: FloatArray, arena_max_enu_m: FloatArray, params: TargetParams
+) -> tuple[FloatArray, FloatArray]:
+    """Lower and upper corner of the box the targets stay in, each shape (3,) [m]."""
+    lo = check_shape("arena_min_enu_m", arena_min_enu_m, (3,)) + params.margin_m
+    hi = check_shape("arena_max_enu_m", arena_max_enu_m, (3,)) - params.margin_m
+    lo[2] = max(lo[2], params.alt_min_m)
+    hi[2] = max(lo[2], min(hi[2], params.alt_max_m))
+    return lo, hi
+
+
+def flee_velocity(
+    target_pos_enu: FloatArray,
+    pursuer_pos_enu: FloatArray,
+    sensing_range_m: float,
+    flee_speed_mps: float,
+) -> tuple[FloatArray, np.ndarray]:
+    """Flee velocity of each target from the pursuers it senses.
+
+    Parameters
+    ----------
+    target_pos_enu : ndarray, shape (q, 3)
+        Target positions [m].
+    pursuer_pos_enu : ndarray, shape (p, 3)
+        Pursuer positions [m].
+    sensing_range_m : float
+        R [m].
+    flee_speed_mps : float
+        v_f [m/s].
+
+    Returns
+    -------
+    vel : ndarray, shape (q, 3)
+        Flee velocity (ENU) [m/s]; zero for a target that senses nobody.
+    sensed : ndarray of bool, shape (q,)
+        Whether each target senses at least one pursuer.
+    """
+    pt = check_shape("target_pos_enu", target_pos_enu, (None, 3))
+    pp = check_shape("pursuer_pos_enu", pursuer_pos_enu, (None, 3))
+    rel = pt[:, None, :] - pp[None, :, :]
+    d = np.linalg.norm(rel, axis=2)
+    inside = d < sensing_range_m
+    w = np.where(inside, 1.0 - d / sensing_range_m, 0.0)
+    u = np.divide(rel, d[..., None], out=np.zeros_like(rel), where=d[..., None] > 1e-9)
+    v = 2.0 * flee_speed_mps * np.einsum("qp,qpk->qk", w, u)
+    return _saturate(v, flee_speed_mps), inside.any(axis=1)
+
+
+def target_velocity(
+    target_pos_enu: FloatArray,
+    waypoints_enu: FloatArray,
+    pursuer_pos_enu: FloatArray,
+    arena_min_enu_m: FloatArray,
+    arena_max_enu_m: FloatArray,
+    params: TargetParams,
+) -> tuple[FloatArray, np.ndarray]:
+    """Commanded velocity of each target: flee if it senses pursuers, else wander.
+
+    Parameters
+    ----------
+    target_pos_enu : ndarray, shape (q, 3)
+        Target positions [m].
+    waypoints_enu : ndarray, shape (q, 3)
+        Current wander waypoints [m].
+    pursuer_pos_enu : ndarray, shape (p, 3)
+        Positions of the vehicles the targets flee [m].
+    arena_min_enu_m, arena_max_enu_m : ndarray, shape (3,)
+        Arena bounds [m].
+    params : TargetParams
+
+    Returns
+    -------
+    vel : ndarray, shape (q, 3)
+        Velocity (ENU) [m/s].
+    fleeing : ndarray of bool, shape (q,)
+    """
+    pt = check_shape("target_pos_enu", target_pos_enu, (None, 3))
+    wp = check_shape("waypoints_enu", waypoints_enu, (pt.shape[0], 3))
+    v_flee, sensed = flee_velocity(
+        pt,
+        pursuer_pos_enu,
+        params.sensing_range_m,
+        min(params.flee_speed_mps, params.max_speed_mps),
+    )
+    to_wp = wp - pt
+    v_wander = _saturate(to_wp, min(params.wander_speed_mps, params.max_speed_mps))
+    v = np.where(sensed[:, None], v_flee, v_wander)
+    # Fleeing may leave the wander altitude band but never the arena or the minimum altitude.
+    lo_hard, _ = flight_box(arena_min_enu_m, arena_max_enu_m, params)
+    hi_hard = check_shape("arena_max_enu_m", arena_max_enu_m, (3,)) - params.margin_m
+    v = np.where((pt <= lo_hard) & (v < 0.0), 0.0, v)
+    v = np.where((pt >= hi_hard) & (v > 0.0), 0.0, v)
+    return v, sensed
+
+
+def _saturate(v: FloatArray, limit: float) -> FloatArray:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    scale = np.minimum(1.0, np.divide(limit, n, out=np.ones_like(n), where=n > 1e-12))
+    return np.asarray(v * scale, dtype=np.float64)
