@@ -25,6 +25,7 @@ from typing import Any
 
 import msgspec
 import numpy as np
+from scipy.spatial import cKDTree
 
 from scenarios.schema import SIGNING_KEY_BYTES, Scenario, VehicleType, json_schema
 
@@ -371,16 +372,20 @@ def _checks(scn: Scenario) -> Iterator[tuple[str, str]]:
         if v.spot_enu_m is not None and v.role != "target":
             yield f"vehicles[{i}].spot_enu_m", "only targets have a parking spot"
 
-    # pairwise start overlaps (vectorised; fine for thousands of vehicles)
-    gap = np.linalg.norm(starts[:, None, :] - starts[None, :, :], axis=-1)
-    need = radii[:, None] + radii[None, :]
-    bad = np.argwhere(np.triu(gap < need, k=1))
-    for i, j in bad[:3]:
-        yield (
-            f"vehicles[{j}].start_enu_m",
-            f"{gap[i, j]:.3g} m from vehicles[{i}] ({scn.vehicles[i].id}), closer than the sum "
-            f"of body radii {need[i, j]:g} m",
-        )
+    # pairwise start overlaps: a k-d tree keeps this O(n log n) for large fleets
+    pairs = cKDTree(starts).query_pairs(r=2.0 * float(radii.max()), output_type="ndarray")
+    if len(pairs):
+        i_, j_ = pairs[:, 0], pairs[:, 1]
+        gap = np.linalg.norm(starts[i_] - starts[j_], axis=1)
+        need = radii[i_] + radii[j_]
+        hit = np.flatnonzero(gap < need)
+        for k in hit[np.lexsort((i_[hit], j_[hit]))][:3]:
+            i, j = sorted((int(i_[k]), int(j_[k])))
+            yield (
+                f"vehicles[{j}].start_enu_m",
+                f"{gap[k]:.3g} m from vehicles[{i}] ({scn.vehicles[i].id}), closer than the sum "
+                f"of body radii {need[k]:g} m",
+            )
 
     # mission
     if mi.capture_tolerance_m >= mi.rho_star_m:

@@ -354,3 +354,20 @@ def test_random_overrides_only_raise_scenario_error(key: str, value: str) -> Non
     except ScenarioError as e:
         assert re.match(re.escape(str(MINIMAL)) + r": ", str(e))
         assert "\n" not in str(e)
+
+
+def test_port_layout_collisions_are_caught_for_the_fleet_size() -> None:
+    swarm = loader.builtin("swarm-32x8")
+    assert len({loader.load(swarm).ports(i).offboard for i in range(40)}) == 40
+    # Blocks 10 apart put vehicle 10's offboard port on the ground-station port 14550.
+    with pytest.raises(ScenarioError, match="uses port 14550 twice"):
+        loader.load(swarm, overrides=["mavlink.block_stride=10", "mavlink.gcs_link=true"])
+    with pytest.raises(ScenarioError, match="exceeds 65535"):
+        loader.load(swarm, overrides=["mavlink.block_stride=20000"])
+
+
+def test_starts_exactly_two_body_radii_apart_are_allowed() -> None:
+    scn = loader.load(MINIMAL, overrides=["vehicles[1].start_enu_m=[0.6, 0.0, 5.0]"])
+    assert scn.vehicles[1].start_enu_m[0] == 0.6
+    with pytest.raises(ScenarioError, match="closer than the sum of body radii"):
+        loader.load(MINIMAL, overrides=["vehicles[1].start_enu_m=[0.59, 0.0, 5.0]"])
