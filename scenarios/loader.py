@@ -38,6 +38,7 @@ __all__ = [
     "load",
     "loads",
     "resolve_signing_key",
+    "with_overrides",
 ]
 
 _SECRET_FIELDS = frozenset({"signing_key_hex"})
@@ -544,6 +545,17 @@ def loads(text: str, source: str = "<string>", overrides: Sequence[str] = ()) ->
         raise ScenarioError(f"{source}: no keys, expected a scenario")
     overridden = _apply_overrides(data, overrides, source)
     return _decode(data, source, overridden)
+
+
+def with_overrides(scn: Scenario, overrides: Sequence[str], source: str | None = None) -> Scenario:
+    """Return ``scn`` with ``overrides`` applied and everything validated again (see ``loads``).
+
+    Unlike ``loads(dump(scn), ...)`` this keeps an inline signing key.
+    """
+    data = msgspec.to_builtins(scn)
+    where = f"<{scn.name}>" if source is None else source
+    overridden = _apply_overrides(data, overrides, where)
+    return _decode(data, where, overridden)
 
 
 def load(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:

@@ -371,3 +371,13 @@ def test_starts_exactly_two_body_radii_apart_are_allowed() -> None:
     assert scn.vehicles[1].start_enu_m[0] == 0.6
     with pytest.raises(ScenarioError, match="closer than the sum of body radii"):
         loader.load(MINIMAL, overrides=["vehicles[1].start_enu_m=[0.59, 0.0, 5.0]"])
+
+
+def test_with_overrides_revalidates_and_keeps_the_signing_key() -> None:
+    scn = loader.load(MINIMAL, overrides=[f'mavlink.signing_key_hex="{KEY_HEX}"'])
+    changed = loader.with_overrides(scn, ["seed=7", "mission.k_rep=5"])
+    assert (changed.seed, changed.mission.k_rep) == (7, 5.0)
+    assert loader.resolve_signing_key(changed) == bytes.fromhex(KEY_HEX)
+    assert changed.vehicles == scn.vehicles
+    with pytest.raises(ScenarioError, match=r"^<minimal>: seed: expected an integer >= 0"):
+        loader.with_overrides(scn, ["seed=-1"])
