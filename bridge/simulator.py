@@ -1,0 +1,460 @@
+"""The simulator loop: physics, autopilot and one MAVLink endpoint per vehicle over UDP.
+
+Per tick (one mission period, ``k = mission_period_s / physics_step_s`` physics steps):
+
+1. receive: in lockstep, wait until every vehicle's client has sent its barrier for this tick
+   (``NAMED_VALUE_INT "LOCKSTEP"``, see ``mission/link_protocol.py``), else drain what is there;
+2. handle the tick's messages vehicle by vehicle in sysid order, each in arrival order;
+3. mode logic and setpoints -> ``SetpointTable``; k physics steps (``Autopilot.compute`` and the
+   physics each step; a disarmed vehicle gets zero inputs);
+4. telemetry of every vehicle in sysid order, then (lockstep) the barrier reply closing the tick.
+
+Simulated time is an integer count of microseconds; every MAVLink timestamp (``time_boot_ms``,
+``time_usec``) and the tlog use it, in both time modes. In real time the loop is paced to the wall
+clock (``realtime_speed`` simulated seconds per wall second) and never waits for barriers.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from bridge.autopilot import Autopilot
+from bridge.dynamics import NumpyFleet, VehicleParams
+from bridge.mavlink_vehicle import Behaviour, MavlinkVehicle
+from bridge.ports import PortPlan, client_address, port_table
+from bridge.setpoints import SetpointError, SetpointTable
+from bridge.transport import TlogWriter, UdpEndpoint, is_barrier, wait_readable
+from mission import frames
+from mission.fleet import N_INPUT, N_STATE, FloatArray, check_shape
+from mission.link_impair import Impairment
+
+US = 1_000_000
+PARAM_KEYS = ("m", "g", "Jxx", "Jyy", "Jzz", "l", "d")
+
+
+def _origin(value: ArrayLike | None) -> FloatArray | None:
+    return None if value is None else check_shape("local_origin_enu", value, (3,))
+
+
+class LockstepTimeout(TimeoutError):
+    """A client did not close a lockstep tick in time."""
+
+
+@dataclass
+class VehicleSpec:
+    """One simulated vehicle.
+
+    Attributes
+    ----------
+    name : str
+    sysid : int
+        MAVLink system id (1..254, unique in one simulator).
+    params : dict
+        Dynamics parameters m, g, Jxx, Jyy, Jzz, l, d (Table I units).
+    x0 : ndarray (12,)
+        Initial state, fleet layout (ENU).
+    max_speed_mps : float
+    airborne : bool
+        True: starts armed holding its position; False: disarmed on the ground.
+    controller : {"fuzzy", "pd"}
+    local_origin_enu : ndarray (3,), optional
+        World position of the vehicle's LOCAL_NED origin (emulates an external autopilot whose
+        origin is its home); default the world origin.
+    """
+
+    name: str
+    sysid: int
+    params: Mapping[str, float]
+    x0: ArrayLike
+    max_speed_mps: float = 18.0
+    airborne: bool = True
+    controller: str = "fuzzy"
+    local_origin_enu: ArrayLike | None = None
+
+
+@dataclass
+class _Fault:
+    silent: bool = False
+    nan_inputs: bool = False
+
+
+@dataclass
+class _Inbox:
+    datagrams: list[bytes] = field(default_factory=list)
+    barrier_seen: bool = False
+
+
+class Simulator:
+    """Simulated vehicles behind MAVLink 2 over UDP (see the module docstring).
+
+    Parameters
+    ----------
+    specs : sequence of VehicleSpec
+    physics_step_s, mission_period_s : float
+        Physics step and tick period [s]; the period must be a whole number of steps.
+    mode : {"lockstep", "realtime"}
+    flavour : {"encircle", "px4", "ardupilot"}
+    ports : PortPlan, optional
+        Default: free ports on 127.0.0.1.
+    physics : {"fmu", "numpy"}
+    tlog_path : Path, optional
+        Record every packet in both directions.
+    signing_key : bytes, optional
+        32-byte MAVLink 2 signing key.
+    link_loss, link_latency_s : float
+        Injected loss probability and latency [s] on telemetry (barrier packets exempt).
+    rng : np.random.Generator, optional
+        Required when ``link_loss > 0``.
+    gcs_link : bool
+        Open a ground-station link per vehicle (only when ``ports`` is None).
+    home_lat_deg, home_lon_deg, home_alt_m : float
+        Geodetic position of the world origin.
+    realtime_speed : float
+        Simulated seconds per wall-clock second in real time.
+    failsafe_land_after_s : float
+        Offboard-loss hold time before landing [s].
+    barrier_timeout_s : float
+        Wall-clock limit for one lockstep barrier wait [s].
+    fmu_path : path, optional
+        Passed to the co-simulation master.
+    """
+
+    def __init__(
+        self,
+        specs: Sequence[VehicleSpec],
+        physics_step_s: float = 0.01,
+        mission_period_s: float = 0.05,
+        mode: Literal["lockstep", "realtime"] = "lockstep",
+        flavour: Literal["encircle", "px4", "ardupilot"] = "px4",
+        ports: PortPlan | None = None,
+        physics: Literal["fmu", "numpy"] = "fmu",
+        tlog_path: Path | None = None,
+        signing_key: bytes | None = None,
+        link_loss: float = 0.0,
+        link_latency_s: float = 0.0,
+        rng: np.random.Generator | None = None,
+        gcs_link: bool = False,
+        home_lat_deg: float = frames.GeodeticReference.lat_deg,
+        home_lon_deg: float = frames.GeodeticReference.lon_deg,
+        home_alt_m: float = frames.GeodeticReference.alt_m,
+        realtime_speed: float = 1.0,
+        failsafe_land_after_s: float = 10.0,
+        barrier_timeout_s: float = 10.0,
+        fmu_path: Path | None = None,
+    ) -> None:
+        n = len(specs)
+        if n == 0:
+            raise ValueError("Simulator needs at least one vehicle")
+        if mode not in ("lockstep", "realtime"):
+            raise ValueError(f"mode must be lockstep or realtime, got {mode!r}")
+        sysids = [s.sysid for s in specs]
+        if len(set(sysids)) != n:
+            raise ValueError("sysids must be unique within one simulator (one MAVLink network)")
+        self.physics_step_us = round(physics_step_s * US)
+        self.period_us = round(mission_period_s * US)
+        if self.physics_step_us <= 0 or self.period_us % self.physics_step_us:
+            raise ValueError("mission_period_s must be a whole number of physics steps")
+        self.steps_per_tick = self.period_us // self.physics_step_us
+        self.n = n
+        self.specs = list(specs)
+        self.mode = mode
+        self.flavour = flavour
+        self.realtime_speed = realtime_speed
+        self.barrier_timeout_s = barrier_timeout_s
+        self.home = frames.GeodeticReference(home_lat_deg, home_lon_deg, home_alt_m)
+        x0 = check_shape("x0", np.stack([np.asarray(s.x0, float) for s in specs]), (n, N_STATE))
+        params = {k: np.array([float(s.params[k]) for s in specs]) for k in PARAM_KEYS}
+        names = [s.name for s in specs]
+        self._physics: Any
+        if physics == "fmu":
+            from bridge.cosim import CosimMaster  # the only fmpy user, imported on demand
+
+            self._physics = CosimMaster(
+                n, params, x0, physics_step_s, fmu_path=fmu_path, names=names
+            )
+        elif physics == "numpy":
+            self._physics = NumpyFleet(n, params, x0, physics_step_s, names=names)
+        else:
+            raise ValueError(f"physics must be fmu or numpy, got {physics!r}")
+        vparams = VehicleParams.from_mapping(n, params)
+        speeds = np.array([s.max_speed_mps for s in specs])
+        self._controllers: dict[str, tuple[Autopilot, np.ndarray]] = {}
+        for c in sorted({s.controller for s in specs}):
+            if c not in ("fuzzy", "pd"):
+                raise ValueError(f"controller: fuzzy or pd, got {c!r}")
+            law: Literal["fuzzy", "pd"] = "fuzzy" if c == "fuzzy" else "pd"
+            mask = np.array([s.controller == c for s in specs])
+            self._controllers[c] = (Autopilot(vparams, speeds, controller=law), mask)
+        self.setpoints = SetpointTable(n, x0[:, 0:3], x0[:, 8])
+        self._state = x0.copy()
+        self._time_us = 0
+        self.tick_index = 0
+        self._order = np.argsort(sysids, kind="stable")
+        self.endpoints = [
+            MavlinkVehicle(
+                s.sysid, flavour, x0[i], s.airborne, mission_period_s, self.home,
+                local_origin_enu=_origin(s.local_origin_enu),
+                signing_key=signing_key, failsafe_land_after_s=failsafe_land_after_s,
+                max_speed_mps=s.max_speed_mps,
+            )
+            for i, s in enumerate(specs)
+        ]  # fmt: skip
+        self.plan = ports if ports is not None else PortPlan.free(n, gcs_link=gcs_link)
+        if self.plan.n != n:
+            raise ValueError(f"ports: plan for {self.plan.n} vehicles, {n} given")
+        self._sockets = [
+            UdpEndpoint(self.plan.host, self.plan.vehicle_ports[i], self.plan.client_ports[i])
+            for i in range(n)
+        ]
+        self._gcs: list[UdpEndpoint | None] = [
+            None if p is None else UdpEndpoint(self.plan.host, p, self.plan.gcs_port)
+            for p in self.plan.gcs_local_ports
+        ]
+        self._impair = [
+            Impairment(link_loss, link_latency_s, rng if link_loss > 0 else None) for _ in specs
+        ]
+        self._tlog = TlogWriter(tlog_path) if tlog_path is not None else None
+        self._inbox = [_Inbox() for _ in specs]
+        self._faults = [_Fault() for _ in specs]
+        self._closed = False
+        self._apply_setpoints()
+
+    # ----------------------------------------------------------------- public views
+    def addresses(self) -> list[str]:
+        """Per vehicle, the pymavlink address the mission client should use."""
+        return [client_address(self.plan, i, s.port) for i, s in enumerate(self._sockets)]
+
+    def port_table(self) -> str:
+        """Printable table of the ports in use."""
+        return port_table(
+            self.plan, [s.name for s in self.specs], [s.sysid for s in self.specs],
+            [s.port for s in self._sockets],
+        )  # fmt: skip
+
+    @property
+    def true_states(self) -> FloatArray:
+        """True fleet state ``(n, 12)`` (ENU)."""
+        return self._state.copy()
+
+    @property
+    def time_s(self) -> float:
+        """Simulated time [s]."""
+        return self._time_us / US
+
+    @property
+    def modes(self) -> list[str]:
+        """Flight mode name per vehicle."""
+        return [e.mode_name for e in self.endpoints]
+
+    @property
+    def armed(self) -> np.ndarray:
+        """Armed flag per vehicle, shape (n,)."""
+        return np.array([e.armed for e in self.endpoints])
+
+    @property
+    def stats(self) -> dict[str, int]:
+        """Counters summed over vehicles (packets, junk, rejected unsigned, ...)."""
+        out: dict[str, int] = {}
+        for e in self.endpoints:
+            for k, v in vars(e.stats).items():
+                out[k] = out.get(k, 0) + int(v)
+        out["datagrams_in"] = sum(s.received for s in self._sockets)
+        out["datagrams_out"] = sum(s.sent for s in self._sockets)
+        out["dropped_by_loss"] = sum(i.dropped for i in self._impair)
+        out["send_errors"] = sum(s.send_errors for s in self._sockets)
+        return out
+
+    def inject_fault(self, kind: str, vehicle: int) -> None:
+        """``"link_silent"``: the vehicle stops sending and receiving payload (the lockstep
+        barrier still flows); ``"fmu_nan"``: its inputs become NaN from the next physics step."""
+        if kind == "link_silent":
+            self._faults[vehicle].silent = True
+        elif kind == "fmu_nan":
+            self._faults[vehicle].nan_inputs = True
+        else:
+            raise ValueError(f"unknown fault {kind!r}: link_silent or fmu_nan")
+
+    # ----------------------------------------------------------------- the loop
+    def _collect(self, wait: bool) -> None:
+        if self._closed:
+            raise RuntimeError("Simulator is closed")
+        sockets: list[UdpEndpoint] = list(self._sockets)
+        for i, s in enumerate(sockets):
+            self._take(i, s.recv_all())
+        if not wait:
+            return
+        deadline = time.monotonic() + self.barrier_timeout_s
+        while True:
+            missing = [i for i in range(self.n) if not self._inbox[i].barrier_seen]
+            if not missing:
+                return
+            left = deadline - time.monotonic()
+            if left <= 0:
+                names = ", ".join(
+                    f"{self.specs[i].name} (sysid {self.specs[i].sysid})" for i in missing[:5]
+                )
+                raise LockstepTimeout(
+                    f"lockstep tick {self.tick_index}: no barrier in {self.barrier_timeout_s} s "
+                    f"from the client of {names}; every vehicle needs a client that closes each "
+                    "tick (FleetLink.send_setpoints or end_tick)"
+                )
+            waiting = [sockets[j] for j in missing]
+            for i in wait_readable(waiting, min(left, 0.5)):
+                j = missing[i]
+                self._take(j, sockets[j].recv_all())
+
+    def _take(self, i: int, datagrams: list[bytes]) -> None:
+        box = self._inbox[i]
+        for d in datagrams:
+            box.datagrams.append(d)
+            if is_barrier(d):
+                box.barrier_seen = True
+
+    def _handle_inbox(self) -> None:
+        now = self._time_us
+        for i in self._order:
+            box = self._inbox[i]
+            ep = self.endpoints[i]
+            for d in box.datagrams:
+                if self._faults[i].silent and not is_barrier(d):
+                    continue
+                for msg in ep.receive_bytes(d, now):
+                    if self._tlog is not None:
+                        self._tlog.write(now, bytes(msg.get_msgbuf()))
+            box.datagrams.clear()
+            box.barrier_seen = False
+            g = self._gcs[i]
+            if g is not None:
+                for d in g.recv_all():
+                    if not self._faults[i].silent:
+                        ep.receive_bytes(d, now)
+            self._flush(i)
+
+    def _apply_setpoints(self) -> None:
+        for i, ep in enumerate(self.endpoints):
+            sp = ep.setpoint
+            try:
+                self.setpoints.set(
+                    i, pos=sp.pos_enu, vel=sp.vel_enu, acc=sp.acc_enu, yaw_rad=sp.yaw_rad
+                )
+            except SetpointError:
+                ep.stats.rejected_setpoints += 1
+
+    def _flush(self, i: int) -> None:
+        """Send vehicle i's queued packets (payload through the impairment, barrier direct)."""
+        now_s = self._time_us / US
+        sock, gcs, imp = self._sockets[i], self._gcs[i], self._impair[i]
+        silent = self._faults[i].silent
+        for pkt in self.endpoints[i].take_outgoing():
+            if is_barrier(pkt):
+                self._out(sock, pkt)
+                continue
+            if silent:
+                continue
+            if gcs is not None:
+                gcs.send(pkt)
+            for due in imp.submit(now_s, pkt) if imp.active else [pkt]:
+                self._out(sock, due)
+        if imp.active and not silent:
+            for due in imp.due(now_s):
+                self._out(sock, due)
+
+    def _out(self, sock: UdpEndpoint, pkt: bytes) -> None:
+        if self._tlog is not None:
+            self._tlog.write(self._time_us, pkt)
+        sock.send(pkt)
+
+    def tick(self) -> tuple[FloatArray, FloatArray]:
+        """Advance one mission period.
+
+        Returns
+        -------
+        t : ndarray (k,)
+            Simulated time after each physics step [s].
+        states : ndarray (k, n, 12)
+            True fleet states after each physics step.
+        """
+        self._collect(wait=self.mode == "lockstep")
+        self._handle_inbox()
+        now = self._time_us
+        for i, ep in enumerate(self.endpoints):
+            ep.update(now, self._state[i])
+        self._apply_setpoints()
+        armed = self.armed
+        k = self.steps_per_tick
+        ts = np.empty(k)
+        states = np.empty((k, self.n, N_STATE))
+        for j in range(k):
+            u = np.zeros((self.n, N_INPUT))
+            for ap, mask in self._controllers.values():
+                u[mask] = ap.compute(self._state, self.setpoints)[mask]
+            u[~armed] = 0.0
+            for i, f in enumerate(self._faults):
+                if f.nan_inputs:
+                    u[i] = np.nan
+            self._state = np.asarray(self._physics.step(u), dtype=np.float64)
+            self._time_us += self.physics_step_us
+            ts[j] = self._time_us / US
+            states[j] = self._state
+        now = self._time_us
+        for i in self._order:
+            ep = self.endpoints[i]
+            ep.update(now, self._state[i])
+            ep.telemetry(now, self._state[i])
+            if self.mode == "lockstep":
+                ep.barrier_reply(self.tick_index)
+            self._flush(i)
+        self.tick_index += 1
+        return ts, states
+
+    def run_realtime(
+        self,
+        stop: threading.Event,
+        on_tick: Callable[[FloatArray, FloatArray], None] | None = None,
+    ) -> None:
+        """Tick paced to the wall clock until ``stop`` is set (``mode="realtime"`` only)."""
+        if self.mode != "realtime":
+            raise RuntimeError("run_realtime needs mode='realtime'")
+        t0 = time.monotonic()
+        start_tick = self.tick_index
+        while not stop.is_set():
+            target = t0 + (self.tick_index - start_tick) * self.period_us / US / self.realtime_speed
+            delay = target - time.monotonic()
+            if delay > 0 and stop.wait(delay):
+                break
+            t, s = self.tick()
+            if on_tick is not None:
+                on_tick(t, s)
+
+    def close(self) -> None:
+        """Close sockets, the tlog and the physics (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        for s in self._sockets:
+            s.close()
+        for g in self._gcs:
+            if g is not None:
+                g.close()
+        if self._tlog is not None:
+            self._tlog.close()
+        self._physics.close()
+
+    def __enter__(self) -> Simulator:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def behaviour_of(sim: Simulator, i: int) -> Behaviour:
+    """What vehicle i's autopilot is doing (for tests and the time series)."""
+    return sim.endpoints[i].behaviour

@@ -1,0 +1,107 @@
+"""The vehicle side's sockets: UDP endpoints per vehicle, loss and latency injection, the tlog.
+
+This is the only module on the vehicle side that opens sockets or writes packet logs. The
+simulator hands it encoded packets and gets datagrams back; it knows nothing about MAVLink beyond
+recognising the lockstep barrier and the message id of SETUP_SIGNING (never logged).
+"""
+
+from __future__ import annotations
+
+import select
+import socket
+import struct
+from pathlib import Path
+from typing import BinaryIO
+
+from mission.link_protocol import BARRIER_MSG_ID, BARRIER_NAME, FIXED_EPOCH_UNIX_S
+
+_SETUP_SIGNING_ID = 256
+_BARRIER_TAG = BARRIER_NAME.encode()
+
+
+def msg_id_of(packet: bytes) -> int:
+    """Message id of a MAVLink 2 (or 1) packet, -1 if it is not one."""
+    if len(packet) >= 10 and packet[0] == 0xFD:
+        return packet[7] | packet[8] << 8 | packet[9] << 16
+    if len(packet) >= 6 and packet[0] == 0xFE:
+        return packet[5]
+    return -1
+
+
+def is_barrier(packet: bytes) -> bool:
+    """True for a lockstep barrier packet (NAMED_VALUE_INT named LOCKSTEP)."""
+    return msg_id_of(packet) == BARRIER_MSG_ID and _BARRIER_TAG in packet
+
+
+class TlogWriter:
+    """Write packets as a ``.tlog``: each prefixed by a big-endian uint64 Unix time [us].
+
+    Time is the fixed epoch (2020-01-01T00:00:00Z) plus simulated time, so lockstep runs give
+    identical files. SETUP_SIGNING (which carries the key) is never written.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        self._f: BinaryIO | None = self.path.open("wb")
+        self.packets = 0
+
+    def write(self, sim_time_us: int, packet: bytes) -> None:
+        if self._f is None or msg_id_of(packet) == _SETUP_SIGNING_ID:
+            return
+        self._f.write(struct.pack(">Q", FIXED_EPOCH_UNIX_S * 1_000_000 + sim_time_us))
+        self._f.write(packet)
+        self.packets += 1
+
+    def close(self) -> None:
+        if self._f is not None:
+            self._f.close()
+            self._f = None
+
+
+class UdpEndpoint:
+    """One bound, non-blocking UDP socket with a (possibly learned) remote address."""
+
+    def __init__(self, host: str, port: int, remote_port: int | None) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)
+        self.sock.bind((host, port))
+        self.sock.setblocking(False)
+        self.port: int = self.sock.getsockname()[1]
+        self.remote: tuple[str, int] | None = (host, remote_port) if remote_port else None
+        self.sent = 0
+        self.received = 0
+        self.send_errors = 0
+
+    def recv_all(self) -> list[bytes]:
+        out: list[bytes] = []
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return out
+            except ConnectionRefusedError:
+                continue
+            self.remote = (addr[0], addr[1])
+            self.received += 1
+            out.append(data)
+
+    def send(self, data: bytes) -> None:
+        if self.remote is None:
+            return
+        try:
+            self.sock.sendto(data, self.remote)
+            self.sent += 1
+        except OSError:  # nobody listening yet (ICMP refused) or buffer full: UDP drops it
+            self.send_errors += 1
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def wait_readable(endpoints: list[UdpEndpoint], timeout_s: float) -> list[int]:
+    """Indices of endpoints with data, waiting at most ``timeout_s``."""
+    if not endpoints:
+        return []
+    ready, _, _ = select.select([e.sock for e in endpoints], [], [], max(timeout_s, 0.0))
+    fds = {s.fileno() for s in ready}
+    return [i for i, e in enumerate(endpoints) if e.sock.fileno() in fds]

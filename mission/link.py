@@ -1,0 +1,706 @@
+"""The mission's MAVLink 2 client: one link object for the whole fleet.
+
+``FleetLink`` speaks to n vehicles (our simulated ones, PX4 or ArduPilot) over UDP: several vehicles
+may share one socket and are told apart by system id. It converts every position, velocity and
+attitude with ``mission.frames`` (NED only inside packets) and puts each vehicle's LOCAL_NED
+origin into the shared world frame with ``origin_offsets_enu`` (external autopilots use their
+own home as origin), or takes positions from GLOBAL_POSITION_INT about ``geodetic_reference``.
+
+Time modes
+----------
+Real time: ``receive`` drains what has arrived; commands are retried on the wall clock.
+Lockstep: the link clock is the simulated time carried by the vehicles' barrier replies. One tick
+of the mission is ``send_setpoints(...)`` (or ``poll_connect``/``poll_start``/``end_tick``, each of
+which ends with the barrier), then the simulator's ``tick()``, then ``receive()``, which blocks
+until every vehicle's barrier reply (and so the whole tick's telemetry) has arrived::
+
+    link.connect(timeout_s=5.0, step=sim.tick)        # or: while not link.poll_connect(): ...
+    link.start(takeoff_alt_m=2.5, step=sim.tick)
+    for k in range(ticks):
+        link.send_setpoints(pos_enu, None, yaw_rad)
+        sim.tick()
+        link.receive()
+
+Start sequences (``poll_start``): PX4 / encircle: stream setpoints (hold here, at least the take-off
+altitude) for 1.2 s, OFFBOARD (``MAV_CMD_DO_SET_MODE`` 1, 6), arm; an airborne ``encircle`` vehicle
+is offboard-ready, so it switches at once. ArduPilot: GUIDED (4), arm, ``MAV_CMD_NAV_TAKEOFF`` to
+the altitude, wait for the climb; velocity setpoints are re-sent within 1 s. Every command is
+retried until acknowledged; ``TimeoutError`` names the vehicle and command otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import socket
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike
+from pymavlink.dialects.v20 import common as mavlink2
+
+from mission import frames
+from mission.fleet import N_STATE, FloatArray, check_shape
+from mission.link_impair import Impairment
+from mission.link_protocol import (
+    BARRIER_NAME,
+    GCS_COMPONENT_ID,
+    VEHICLE_COMPONENT_ID,
+    CopterMode,
+    Px4MainMode,
+    TypeMask,
+    signing_timestamp,
+)
+
+FLAVOURS = ("encircle", "px4", "ardupilot")
+COMMAND_RETRY_S = 0.5
+COMMAND_ATTEMPTS = 8
+OFFBOARD_STREAM_S = 1.2
+ARDUPILOT_RESEND_S = 0.5
+TELEMETRY_IDS = (
+    mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+    mavlink2.MAVLINK_MSG_ID_ATTITUDE,
+    mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+    mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+)
+
+
+@dataclass
+class _Command:
+    command: int
+    params: tuple[float, ...]
+    sent_s: float = -math.inf
+    attempts: int = 0
+
+
+@dataclass
+class _Vehicle:
+    flavour: str
+    sock: int
+    remote: tuple[str, int] | None
+    sysid: int | None = None
+    armed: bool = False
+    custom_mode: int = 0
+    autopilot: int = -1
+    landed_state: int = mavlink2.MAV_LANDED_STATE_UNDEFINED
+    have_pos: bool = False
+    have_att: bool = False
+    last_heard_s: float = -math.inf
+    marker_tick: int = -1
+    commands: deque[_Command] = field(default_factory=deque)
+    results: dict[int, int] = field(default_factory=dict)
+    statustext: list[str] = field(default_factory=list)
+    start_phase: str = "begin"
+    phase_since_s: float = 0.0
+    hold_enu: FloatArray | None = None
+    last_sp: mavlink2.MAVLink_message | None = None
+    last_sp_s: float = -math.inf
+    mode_tries: int = 0
+
+
+def _parse_address(addr: str) -> tuple[str, str, int]:
+    kind, _, rest = addr.replace("://", ":").partition(":")
+    host, _, port = rest.rpartition(":")
+    if kind == "udp":
+        kind = "udpin"
+    if kind not in ("udpin", "udpout") or not port.isdigit():
+        raise ValueError(f"address {addr!r}: expected udpin:HOST:PORT or udpout:HOST:PORT")
+    return kind, host or "127.0.0.1", int(port)
+
+
+class _Sink:
+    def __init__(self) -> None:
+        self.packets: list[bytes] = []
+
+    def write(self, data: bytes) -> None:
+        self.packets.append(bytes(data))
+
+
+class FleetLink:
+    """MAVLink 2 client for n vehicles (see the module docstring).
+
+    Parameters
+    ----------
+    addresses : sequence of str
+        ``udpout:HOST:PORT`` (send to the vehicle; all share one local socket) or
+        ``udpin:HOST:PORT`` (bind and learn the vehicle's address from its packets).
+    flavour : str or sequence of str
+        ``"encircle"``, ``"px4"`` or ``"ardupilot"``, for all or per vehicle.
+    lockstep : bool
+        Lockstep barrier protocol (needs ``udpout`` addresses) or real time.
+    signing_key : bytes, optional
+        32-byte MAVLink 2 signing key (sign outgoing, require signed incoming).
+    origin_offsets_enu : array_like (n, 3), optional
+        World position [m, ENU] of each vehicle's LOCAL_NED origin; default zeros.
+    geodetic_reference : frames.GeodeticReference, optional
+        When given, positions come from GLOBAL_POSITION_INT about this point.
+    link_loss, link_latency_s, rng
+        Injected loss and latency on outgoing payload (never on the barrier).
+    source_system : int
+        This client's MAVLink system id.
+    alive_timeout_s : float
+        A vehicle silent for longer than this (link clock) is not alive.
+    receive_timeout_s : float
+        Wall-clock limit for one lockstep wait.
+    stream_interval_s : float
+        Interval requested for LOCAL_POSITION_NED, ATTITUDE, GLOBAL_POSITION_INT and
+        EXTENDED_SYS_STATE [s] (the mission period; in lockstep they then arrive every tick).
+    """
+
+    def __init__(
+        self,
+        addresses: Sequence[str],
+        flavour: str | Sequence[str],
+        lockstep: bool,
+        signing_key: bytes | None = None,
+        origin_offsets_enu: ArrayLike | None = None,
+        geodetic_reference: frames.GeodeticReference | None = None,
+        link_loss: float = 0.0,
+        link_latency_s: float = 0.0,
+        rng: np.random.Generator | None = None,
+        source_system: int = 255,
+        alive_timeout_s: float = 1.0,
+        receive_timeout_s: float = 10.0,
+        stream_interval_s: float = 0.05,
+    ) -> None:
+        n = len(addresses)
+        if n == 0:
+            raise ValueError("FleetLink needs at least one address")
+        flavours = [flavour] * n if isinstance(flavour, str) else list(flavour)
+        if len(flavours) != n or any(f not in FLAVOURS for f in flavours):
+            raise ValueError(f"flavour: one of {FLAVOURS} (or one per vehicle), got {flavour!r}")
+        self.n = n
+        self.lockstep = lockstep
+        self.stream_interval_s = stream_interval_s
+        self._key = signing_key
+        self.alive_timeout_s = alive_timeout_s
+        self.receive_timeout_s = receive_timeout_s
+        self.geodetic_reference = geodetic_reference
+        self.origin_offsets_enu = (
+            np.zeros((n, 3))
+            if origin_offsets_enu is None
+            else check_shape("origin_offsets_enu", origin_offsets_enu, (n, 3)).copy()
+        )
+        self._socks: list[socket.socket] = []
+        self._parsers: list[mavlink2.MAVLink] = []
+        bound: dict[tuple[str, int], int] = {}
+        out_sock: int | None = None
+        self._vehicles: list[_Vehicle] = []
+        for addr, fl in zip(addresses, flavours, strict=True):
+            kind, host, port = _parse_address(addr)
+            if kind == "udpout":
+                if out_sock is None:
+                    out_sock = self._open(host, 0)
+                self._vehicles.append(_Vehicle(fl, out_sock, (host, port)))
+            else:
+                if lockstep:
+                    raise ValueError(
+                        f"{addr}: lockstep needs udpout addresses (the client speaks first)"
+                    )
+                if (host, port) not in bound:
+                    bound[(host, port)] = self._open(host, port)
+                self._vehicles.append(_Vehicle(fl, bound[(host, port)], None))
+        self._sink = _Sink()
+        self._enc = mavlink2.MAVLink(
+            self._sink, srcSystem=source_system, srcComponent=GCS_COMPONENT_ID
+        )
+        if signing_key is not None:
+            self._enc.signing.secret_key = signing_key
+            self._enc.signing.sign_outgoing = True
+            self._enc.signing.timestamp = signing_timestamp(0.0)
+        self._impair = Impairment(link_loss, link_latency_s, rng if link_loss > 0 else None)
+        self._t0 = time.monotonic()
+        self._sim_clock_s = 0.0
+        self._tick = 0
+        self._barrier_pending = False
+        self._last_gcs_heartbeat_s = -math.inf
+        self._state = np.full((n, N_STATE), np.nan)
+        self._state[:, 6:12] = 0.0
+        self._connect_started = False
+        self._start_deadline_s: float | None = None
+        self._connect_deadline_s: float | None = None
+
+    def _open(self, host: str, port: int) -> int:
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)
+        s.bind((host, port))
+        s.setblocking(False)
+        self._socks.append(s)
+        parser = mavlink2.MAVLink(None)
+        parser.robust_parsing = True
+        if self._key is not None:
+            parser.signing.secret_key = self._key
+            parser.signing.timestamp = signing_timestamp(0.0)
+            parser.signing.allow_unsigned_callback = lambda _m, _i: False
+        self._parsers.append(parser)
+        return len(self._socks) - 1
+
+    # ----------------------------------------------------------------- views
+    @property
+    def clock_s(self) -> float:
+        """Link clock [s]: simulated time in lockstep, wall time since creation otherwise."""
+        return self._sim_clock_s if self.lockstep else time.monotonic() - self._t0
+
+    @property
+    def states_enu(self) -> FloatArray:
+        """Last known fleet state ``(n, 12)`` in the world frame (NaN until heard)."""
+        return self._state.copy()
+
+    @property
+    def last_heard_s(self) -> FloatArray:
+        """Link-clock time of each vehicle's last payload packet [s], shape (n,)."""
+        return np.array([v.last_heard_s for v in self._vehicles])
+
+    @property
+    def alive(self) -> np.ndarray:
+        """Heard within ``alive_timeout_s``, shape (n,) bool."""
+        return self.clock_s - self.last_heard_s <= self.alive_timeout_s
+
+    @property
+    def sysids(self) -> list[int | None]:
+        return [v.sysid for v in self._vehicles]
+
+    @property
+    def armed(self) -> np.ndarray:
+        return np.array([v.armed for v in self._vehicles])
+
+    @property
+    def custom_modes(self) -> list[int]:
+        return [v.custom_mode for v in self._vehicles]
+
+    def statustext(self, i: int) -> list[str]:
+        """STATUSTEXT messages received from vehicle i."""
+        return list(self._vehicles[i].statustext)
+
+    def command_result(self, i: int, command: int) -> int | None:
+        """Last MAV_RESULT vehicle i returned for ``command`` (None if none)."""
+        return self._vehicles[i].results.get(command)
+
+    # ----------------------------------------------------------------- sending
+    def _send(self, i: int, msg: mavlink2.MAVLink_message, payload: bool = True) -> None:
+        v = self._vehicles[i]
+        if v.remote is None:
+            return
+        if self._key is not None:
+            self._enc.signing.timestamp = max(
+                self._enc.signing.timestamp, signing_timestamp(self.clock_s)
+            )
+        self._enc.send(msg)
+        for pkt in self._sink.packets:
+            if payload and self._impair.active:
+                for due_i, due in self._impair_submit(i, pkt):
+                    self._sendto(due_i, due)
+            else:
+                self._sendto(i, pkt)
+        self._sink.packets.clear()
+
+    def _impair_submit(self, i: int, pkt: bytes) -> list[tuple[int, bytes]]:
+        return [
+            self._unpack_due(d)
+            for d in self._impair.submit(self.clock_s, bytes([i % 256, i // 256]) + pkt)
+        ]
+
+    @staticmethod
+    def _unpack_due(d: bytes) -> tuple[int, bytes]:
+        return d[0] + 256 * d[1], d[2:]
+
+    def _sendto(self, i: int, pkt: bytes) -> None:
+        v = self._vehicles[i]
+        if v.remote is None:
+            return
+        try:
+            self._socks[v.sock].sendto(pkt, v.remote)
+        except OSError:
+            pass  # UDP: a refused or full send is a lost packet
+
+    def _target(self, i: int) -> int:
+        return self._vehicles[i].sysid or 0
+
+    def command(self, i: int, command: int, *params: float) -> None:
+        """Queue a COMMAND_LONG for vehicle i (retried until acknowledged)."""
+        p = tuple(float(x) for x in params) + (0.0,) * (7 - len(params))
+        v = self._vehicles[i]
+        v.commands.append(_Command(command, p))
+        v.results.pop(command, None)
+        if len(v.commands) == 1:
+            self._service_commands(i)
+
+    def _service_commands(self, i: int) -> None:
+        v = self._vehicles[i]
+        if not v.commands:
+            return
+        c = v.commands[0]
+        now = self.clock_s
+        if now - c.sent_s < COMMAND_RETRY_S:
+            return
+        if c.attempts >= COMMAND_ATTEMPTS:
+            raise TimeoutError(
+                f"vehicle {i} (sysid {v.sysid}): command {c.command} not acknowledged after "
+                f"{c.attempts} attempts"
+            )
+        self._send(
+            i,
+            mavlink2.MAVLink_command_long_message(
+                self._target(i), VEHICLE_COMPONENT_ID, c.command, min(c.attempts, 255), *c.params
+            ),
+        )
+        c.sent_s = now
+        c.attempts += 1
+
+    def _heartbeat(self) -> None:
+        if self.clock_s - self._last_gcs_heartbeat_s < 1.0:
+            return
+        self._last_gcs_heartbeat_s = self.clock_s
+        for i in range(self.n):
+            self._send(
+                i,
+                mavlink2.MAVLink_heartbeat_message(
+                    mavlink2.MAV_TYPE_GCS,
+                    mavlink2.MAV_AUTOPILOT_INVALID,
+                    0,
+                    0,
+                    mavlink2.MAV_STATE_ACTIVE,
+                    3,
+                ),
+            )
+
+    def end_tick(self) -> None:
+        """Service retries and keep-alives, flush delayed packets; in lockstep send the barrier."""
+        for i in range(self.n):
+            self._service_commands(i)
+            v = self._vehicles[i]
+            if (
+                v.flavour == "ardupilot"
+                and v.last_sp is not None
+                and self.clock_s - v.last_sp_s >= ARDUPILOT_RESEND_S
+            ):
+                self._send(i, v.last_sp)
+                v.last_sp_s = self.clock_s
+        for d in self._impair.due(self.clock_s):
+            self._sendto(*self._unpack_due(d))
+        if self.lockstep:
+            for i in range(self.n):
+                self._send(
+                    i,
+                    mavlink2.MAVLink_named_value_int_message(
+                        round(self.clock_s * 1000), BARRIER_NAME.encode(), self._tick
+                    ),
+                    payload=False,
+                )
+            self._barrier_pending = True
+
+    def send_setpoints(
+        self, pos_enu: ArrayLike | None, vel_enu: ArrayLike | None, yaw_rad: ArrayLike
+    ) -> None:
+        """Send SET_POSITION_TARGET_LOCAL_NED to every vehicle, then end the tick.
+
+        Parameters
+        ----------
+        pos_enu : array_like (n, 3) or None
+            Position setpoints [m, world ENU]; a row of NaN (or None) means velocity only.
+        vel_enu : array_like (n, 3) or None
+            Velocity setpoints [m/s, ENU] (feed-forward with a position); None = position only.
+        yaw_rad : array_like (n,)
+            Yaw [rad, from East, counter-clockwise].
+        """
+        n = self.n
+        pos = (
+            np.full((n, 3), np.nan) if pos_enu is None else check_shape("pos_enu", pos_enu, (n, 3))
+        )
+        vel = None if vel_enu is None else check_shape("vel_enu", vel_enu, (n, 3))
+        yaw = check_shape("yaw_rad", np.broadcast_to(np.asarray(yaw_rad, float), (n,)), (n,))
+        pos_ned = frames.enu_to_ned_pos(pos - self.origin_offsets_enu)
+        vel_ned = None if vel is None else frames.enu_to_ned_vel(vel)
+        yaw_ned = frames.yaw_enu_to_ned(yaw)
+        for i in range(n):
+            self._send_setpoint(
+                i, pos_ned[i], None if vel_ned is None else vel_ned[i], float(yaw_ned[i])
+            )
+        self.end_tick()
+
+    def _send_setpoint(
+        self, i: int, p_ned: FloatArray, v_ned: FloatArray | None, yaw_ned: float
+    ) -> None:
+        has_pos = bool(np.all(np.isfinite(p_ned)))
+        has_vel = v_ned is not None and bool(np.all(np.isfinite(v_ned)))
+        if has_pos and has_vel:
+            mask = TypeMask.POSITION_VELOCITY
+        elif has_pos:
+            mask = TypeMask.POSITION_ONLY
+        elif has_vel:
+            mask = TypeMask.VELOCITY_ONLY
+        else:
+            return
+        if math.isfinite(yaw_ned):
+            mask &= ~TypeMask.YAW_IGNORE
+        nan3 = (math.nan,) * 3
+        pv = tuple(float(x) for x in p_ned) if has_pos else nan3
+        vv = tuple(float(x) for x in v_ned) if has_vel and v_ned is not None else nan3
+        msg = mavlink2.MAVLink_set_position_target_local_ned_message(
+            round(self.clock_s * 1000) & 0xFFFFFFFF, self._target(i), VEHICLE_COMPONENT_ID,
+            mavlink2.MAV_FRAME_LOCAL_NED, int(mask), *pv, *vv, *nan3, yaw_ned, math.nan,
+        )  # fmt: skip
+        self._send(i, msg)
+        v = self._vehicles[i]
+        v.last_sp, v.last_sp_s = msg, self.clock_s
+
+    # ----------------------------------------------------------------- receiving
+    def receive(self) -> None:
+        """Take in telemetry. Lockstep (after a barrier): block until every vehicle's barrier
+        reply for this tick arrived (``TimeoutError`` after ``receive_timeout_s``)."""
+        self._drain()
+        if self.lockstep and self._barrier_pending:
+            deadline = time.monotonic() + self.receive_timeout_s
+            while any(v.marker_tick < self._tick for v in self._vehicles):
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    late = [i for i, v in enumerate(self._vehicles) if v.marker_tick < self._tick]
+                    raise TimeoutError(
+                        f"lockstep tick {self._tick}: no reply from vehicles {late[:8]} within "
+                        f"{self.receive_timeout_s} s (is the simulator ticking?)"
+                    )
+                select.select(self._socks, [], [], min(left, 0.5))
+                self._drain()
+            self._barrier_pending = False
+            self._tick += 1
+
+    def _drain(self) -> None:
+        for k, s in enumerate(self._socks):
+            while True:
+                try:
+                    data, addr = s.recvfrom(65535)
+                except (BlockingIOError, InterruptedError):
+                    break
+                except ConnectionRefusedError:
+                    continue
+                try:
+                    msgs = self._parsers[k].parse_buffer(data) or []
+                except mavlink2.MAVError:
+                    continue
+                for msg in msgs:
+                    if msg.get_type() != "BAD_DATA":
+                        self._dispatch(k, (addr[0], addr[1]), msg)
+
+    def _vehicle_for(self, k: int, addr: tuple[str, int], sysid: int) -> int | None:
+        for i, v in enumerate(self._vehicles):
+            if v.sock == k and v.sysid == sysid:
+                if v.remote is None:
+                    v.remote = addr
+                return i
+        for i, v in enumerate(self._vehicles):
+            if v.sock == k and v.sysid is None and (v.remote is None or v.remote == addr):
+                v.sysid, v.remote = sysid, addr
+                return i
+        return None
+
+    def _dispatch(self, k: int, addr: tuple[str, int], msg: mavlink2.MAVLink_message) -> None:
+        if msg.get_srcComponent() != VEHICLE_COMPONENT_ID:
+            return
+        i = self._vehicle_for(k, addr, msg.get_srcSystem())
+        if i is None:
+            return
+        v = self._vehicles[i]
+        kind = msg.get_type()
+        if kind == "NAMED_VALUE_INT" and msg.name.rstrip("\x00") == BARRIER_NAME:
+            v.marker_tick = max(v.marker_tick, int(msg.value))
+            if self.lockstep:
+                self._sim_clock_s = max(self._sim_clock_s, msg.time_boot_ms / 1000.0)
+            return
+        v.last_heard_s = self.clock_s
+        s = self._state[i]
+        if kind == "HEARTBEAT":
+            v.armed = bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
+            v.custom_mode, v.autopilot = msg.custom_mode, msg.autopilot
+        elif kind == "LOCAL_POSITION_NED":
+            if self.geodetic_reference is None:
+                s[0:3] = frames.ned_to_enu_pos([msg.x, msg.y, msg.z]) + self.origin_offsets_enu[i]
+            s[3:6] = frames.ned_to_enu_vel([msg.vx, msg.vy, msg.vz])
+            v.have_pos = True
+        elif kind == "GLOBAL_POSITION_INT" and self.geodetic_reference is not None:
+            lla = [msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3]
+            s[0:3] = frames.ned_to_enu_pos(frames.geodetic_to_ned(lla, self.geodetic_reference))
+        elif kind == "ATTITUDE":
+            s[6:9] = frames.euler_ned_to_enu([msg.roll, msg.pitch, msg.yaw])
+            s[9:12] = frames.rates_frd_to_flu([msg.rollspeed, msg.pitchspeed, msg.yawspeed])
+            v.have_att = True
+        elif kind == "EXTENDED_SYS_STATE":
+            v.landed_state = msg.landed_state
+        elif kind == "STATUSTEXT":
+            v.statustext.append(msg.text)
+        elif kind == "COMMAND_ACK":
+            v.results[msg.command] = msg.result
+            if (
+                v.commands
+                and v.commands[0].command == msg.command
+                and (msg.result != mavlink2.MAV_RESULT_IN_PROGRESS)
+            ):
+                v.commands.popleft()
+                self._service_commands(i)
+
+    # ----------------------------------------------------------------- connect and start
+    def poll_connect(self, timeout_s: float = 10.0) -> bool:
+        """One step of connecting (heartbeats, stream requests); ends the tick.
+
+        True when every vehicle is known (sysid, position, attitude) and its stream requests are
+        acknowledged.
+        """
+        if not self._connect_started:
+            self._connect_started = True
+            self._connect_deadline_s = self.clock_s + timeout_s
+            self._last_gcs_heartbeat_s = -math.inf
+            interval_us = self.stream_interval_s * 1e6
+            for i in range(self.n):
+                for msg_id in TELEMETRY_IDS:
+                    self.command(i, mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
+        self._heartbeat()
+        done = all(v.sysid is not None and v.have_pos and v.have_att and not v.commands
+                   for v in self._vehicles)  # fmt: skip
+        if (
+            not done
+            and self._connect_deadline_s is not None
+            and self.clock_s > self._connect_deadline_s
+        ):
+            missing = [i for i, v in enumerate(self._vehicles) if v.sysid is None or not v.have_pos]
+            raise TimeoutError(
+                f"connect: no heartbeat/telemetry from vehicles {missing[:8]} in time"
+            )
+        self.end_tick()
+        return done
+
+    def connect(self, timeout_s: float = 10.0, step: Callable[[], object] | None = None) -> None:
+        """Block until connected (see ``poll_connect``); lockstep needs ``step`` (e.g. sim.tick)."""
+        self._run(lambda: self.poll_connect(timeout_s), step, timeout_s, "connect")
+
+    def _run(
+        self,
+        poll: Callable[[], bool],
+        step: Callable[[], object] | None,
+        timeout_s: float,
+        what: str,
+    ) -> None:
+        if self.lockstep and step is None:
+            raise ValueError(f"{what} in lockstep needs step= (the simulator's tick)")
+        deadline = time.monotonic() + timeout_s + (self.receive_timeout_s if self.lockstep else 0)
+        while True:
+            done = poll()
+            if step is not None:
+                step()
+            self.receive()
+            if done:
+                return
+            if not self.lockstep:
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"{what}: not done within {timeout_s} s")
+                time.sleep(0.05)
+
+    def start(
+        self,
+        takeoff_alt_m: float,
+        timeout_s: float = 30.0,
+        step: Callable[[], object] | None = None,
+    ) -> None:
+        """Block until every vehicle flies under offboard control (see ``poll_start``)."""
+        self._run(lambda: self.poll_start(takeoff_alt_m, timeout_s), step, timeout_s, "start")
+
+    def poll_start(self, takeoff_alt_m: float, timeout_s: float = 30.0) -> bool:
+        """One step of the flavour's start sequence for every vehicle; True when all fly under
+        offboard control (PX4 OFFBOARD / ArduPilot GUIDED, armed, airborne). Ends the tick."""
+        now = self.clock_s
+        if self._start_deadline_s is None:
+            self._start_deadline_s = now + timeout_s
+        done = True
+        for i, v in enumerate(self._vehicles):
+            if v.start_phase != "done":
+                self._start_step(i, v, takeoff_alt_m, now)
+            done &= v.start_phase == "done"
+        if not done and now > self._start_deadline_s:
+            stuck = {
+                i: v.start_phase for i, v in enumerate(self._vehicles) if v.start_phase != "done"
+            }
+            raise TimeoutError(f"start: vehicles not flying after {timeout_s} s: {stuck}")
+        if done:
+            self._start_deadline_s = None
+        self.end_tick()
+        return done
+
+    def _phase(self, v: _Vehicle, phase: str, now: float) -> None:
+        v.start_phase, v.phase_since_s = phase, now
+
+    def _start_step(self, i: int, v: _Vehicle, alt: float, now: float) -> None:
+        s = self._state[i]
+        if v.hold_enu is None:
+            if not np.all(np.isfinite(s[0:3])):
+                return
+            ground = self.origin_offsets_enu[i, 2]
+            v.hold_enu = np.array([s[0], s[1], max(s[2], ground + alt)])
+            self._phase(v, "begin", now)
+        ok = mavlink2.MAV_RESULT_ACCEPTED
+        if v.flavour == "ardupilot":
+            if v.start_phase == "begin":
+                self.command(
+                    i,
+                    mavlink2.MAV_CMD_DO_SET_MODE,
+                    mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                    CopterMode.GUIDED,
+                )
+                self._phase(v, "mode", now)
+            elif v.start_phase == "mode" and not v.commands:
+                if v.results.get(mavlink2.MAV_CMD_DO_SET_MODE) != ok:
+                    raise RuntimeError(f"vehicle {i}: GUIDED refused")
+                self.command(i, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+                self._phase(v, "arm", now)
+            elif v.start_phase == "arm" and not v.commands:
+                if v.results.get(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM) != ok:
+                    raise RuntimeError(f"vehicle {i}: arming refused")
+                if v.landed_state == mavlink2.MAV_LANDED_STATE_IN_AIR:
+                    self._phase(v, "done", now)
+                else:
+                    rel = float(v.hold_enu[2] - self.origin_offsets_enu[i, 2])
+                    self.command(
+                        i, mavlink2.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, rel
+                    )
+                    self._phase(v, "takeoff", now)
+            elif v.start_phase == "takeoff" and not v.commands:
+                if v.results.get(mavlink2.MAV_CMD_NAV_TAKEOFF) != ok:
+                    raise RuntimeError(f"vehicle {i}: take-off refused")
+                if s[2] >= v.hold_enu[2] - 0.3:
+                    self._phase(v, "done", now)
+            return
+        # PX4 and encircle: stream, OFFBOARD, arm.
+        hold = v.hold_enu - self.origin_offsets_enu[i]
+        self._send_setpoint(
+            i, frames.enu_to_ned_pos(hold), None, float(frames.yaw_enu_to_ned(s[8]))
+        )
+        ready = v.flavour == "encircle" and v.armed
+        if v.start_phase == "begin" and (ready or now - v.phase_since_s >= OFFBOARD_STREAM_S):
+            self.command(
+                i,
+                mavlink2.MAV_CMD_DO_SET_MODE,
+                mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                Px4MainMode.OFFBOARD,
+            )
+            self._phase(v, "mode", now)
+        elif v.start_phase == "mode" and not v.commands:
+            if v.results.get(mavlink2.MAV_CMD_DO_SET_MODE) != ok:
+                v.mode_tries += 1
+                if v.mode_tries > 3:
+                    raise RuntimeError(f"vehicle {i}: OFFBOARD refused {v.mode_tries} times")
+                self._phase(v, "begin", now)
+            elif v.armed:
+                self._phase(v, "done", now)
+            else:
+                self.command(i, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+                self._phase(v, "arm", now)
+        elif v.start_phase == "arm" and not v.commands:
+            if v.results.get(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM) != ok:
+                raise RuntimeError(f"vehicle {i}: arming refused")
+            self._phase(v, "done", now)
+
+    def close(self) -> None:
+        """Close the sockets."""
+        for s in self._socks:
+            s.close()
+        self._socks.clear()
