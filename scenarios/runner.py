@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from mission.fleet import POS, FloatArray
-from scenarios.loader import ScenarioError, dump, load, resolve_signing_key
+from scenarios.loader import ScenarioError, dump, load, resolve_signing_key, with_overrides
 from scenarios.results import RunWriter
 from scenarios.schema import Scenario
 
@@ -53,11 +53,7 @@ def _load(
     if duration_s is not None:
         extra.append(f"timing.duration_s={float(duration_s)!r}")
     if isinstance(scenario, Scenario):
-        if extra:
-            from scenarios.loader import loads
-
-            return loads(dump(scenario), source=f"<{scenario.name}>", overrides=extra)
-        return scenario
+        return with_overrides(scenario, extra) if extra else scenario
     return load(scenario, overrides=extra)
 
 
@@ -89,26 +85,16 @@ def cylinders(scn: Scenario) -> FloatArray:
     return np.array(rows, dtype=np.float64).reshape(-1, 4)
 
 
-def parking_spots(scn: Scenario) -> FloatArray:
-    """Parking spot of each target, shape (n_targets, 3) (ENU) [m]."""
-    from mission.formation import parking_spots as spread
+def given_spots(scn: Scenario) -> FloatArray:
+    """Parking spot of each target given in the scenario, shape (n_targets, 3) (ENU) [m].
 
-    targets = scn.targets
-    given = [scn.vehicles[i].spot_enu_m for i in targets]
-    lo, hi = arena_bounds(scn)
-    spots = spread(
-        n_targets=len(targets),
-        endpoint_enu_m=np.array(scn.mission.endpoint_enu_m, dtype=np.float64),
-        spacing_m=max(scn.mission.park_spacing_m, 2 * scn.mission.rho_star_m + 2.0),
-        arena_min_enu_m=lo,
-        arena_max_enu_m=hi,
-        obstacles=cylinders(scn),
-        clearance_m=scn.mission.rho_star_m + 2.0,
-    )
-    for j, g in enumerate(given):
-        if g is not None:
-            spots[j] = g
-    return np.asarray(spots, dtype=np.float64)
+    Rows are NaN for targets without ``spot_enu_m``: the mission parks those around the
+    endpoint (``mission.formation.parking_spots``).
+    """
+    rows = [
+        scn.vehicles[i].spot_enu_m or (math.nan, math.nan, math.nan) for i in scn.targets
+    ]
+    return np.array(rows, dtype=np.float64).reshape(-1, 3)
 
 
 @dataclass
@@ -151,7 +137,6 @@ def _mission_and_metrics(
         arena_max_enu_m=hi,
         spots_enu_m=spots,
         endpoint_enu_m=np.array(m.endpoint_enu_m, dtype=np.float64),
-        obstacles=cyl,
         rho_star_m=m.rho_star_m,
         detection_radius_m=m.detection_radius_m,
         comm_range_m=m.comm_range_m,
@@ -263,8 +248,7 @@ def run(
     key = resolve_signing_key(scn)
     names = scn.ids
     roles = [v.role for v in scn.vehicles]
-    n = scn.n_vehicles
-    spots = parking_spots(scn)
+    spots = given_spots(scn)
     parts = _Parts()
     wall0 = time.perf_counter()
     summary: dict[str, Any] = {
@@ -533,7 +517,7 @@ def fly(
         )
     flavours = [flavour or v.flavour or "px4" for v in scn.vehicles]
     rngs = _rngs(scn.seed)
-    spots = parking_spots(scn)
+    spots = given_spots(scn)
     mission, metrics, _ = _mission_and_metrics(scn, rngs["mission"], spots)
     out = Path(out_dir) if out_dir else default_out_dir(Path(scn.name))
     writer = RunWriter(out, scn.ids, [v.role for v in scn.vehicles])
