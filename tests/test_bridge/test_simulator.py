@@ -1,0 +1,209 @@
+"""Loopback UDP lockstep: simulated vehicles and the mission's FleetLink on 127.0.0.1."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink2
+
+from bridge.simulator import Simulator, VehicleSpec
+from mission.link import FleetLink
+from mission.link_protocol import Px4MainMode, signing_timestamp
+
+P = {"m": 1.0, "g": 9.81, "Jxx": 0.03, "Jyy": 0.03, "Jzz": 0.04, "l": 0.2, "d": 3.13e-5}
+STEP = np.array([6.0, 8.0, 0.0])  # 10 m north-east
+
+
+def specs(n: int, airborne: bool) -> list[VehicleSpec]:
+    out = []
+    for i in range(n):
+        x0 = np.zeros(12)
+        x0[0] = 3.0 * i
+        x0[2] = 5.0 if airborne else 0.0
+        out.append(VehicleSpec(f"uav{i}", i + 1, P, x0, 18.0, airborne, "fuzzy"))
+    return out
+
+
+def make(n: int, flavour: str, airborne: bool = False, **kw: object) -> tuple[Simulator, FleetLink]:
+    link_kw = {k: kw.pop(k) for k in ("link_rng", "client_loss") if k in kw}
+    sim = Simulator(specs(n, airborne), mode="lockstep", flavour=flavour, physics="numpy",
+                    barrier_timeout_s=10, **kw)  # type: ignore[arg-type]  # fmt: skip
+    link = FleetLink(
+        sim.addresses(), flavour, lockstep=True, signing_key=kw.get("signing_key"),  # type: ignore[arg-type]
+        link_loss=float(link_kw.get("client_loss", 0.0)), rng=link_kw.get("link_rng"),  # type: ignore[arg-type]
+    )  # fmt: skip
+    return sim, link
+
+
+def tick(sim: Simulator, link: FleetLink, goal: np.ndarray | None) -> np.ndarray:
+    if goal is None:
+        link.end_tick()
+    else:
+        link.send_setpoints(goal, None, np.zeros(len(goal)))
+    _, states = sim.tick()
+    link.receive()
+    return states
+
+
+def fly(sim: Simulator, link: FleetLink, max_ticks: int = 600) -> tuple[int, np.ndarray]:
+    link.connect(5.0, step=sim.tick)
+    link.start(2.5, step=sim.tick)
+    start = link.states_enu[:, 0:3].copy()
+    goal = start + STEP
+    goal[:, 2] = np.maximum(goal[:, 2], 2.5)
+    for k in range(max_ticks):
+        tick(sim, link, goal)
+        if np.all(np.linalg.norm(link.states_enu[:, 0:3] - goal, axis=1) < 0.3):
+            return k, goal
+    raise AssertionError(f"did not arrive: {link.states_enu[:, 0:3]} vs {goal}")
+
+
+@pytest.mark.parametrize("flavour", ["px4", "ardupilot", "encircle"])
+def test_client_arms_offboards_and_flies_10_m(flavour: str) -> None:
+    sim, link = make(1, flavour, airborne=flavour == "encircle")
+    try:
+        _, goal = fly(sim, link)
+        assert sim.armed[0]
+        assert sim.modes[0] == ("GUIDED" if flavour == "ardupilot" else "OFFBOARD")
+        np.testing.assert_allclose(sim.true_states[0, 0:3], goal[0], atol=0.3)
+        # Telemetry matches the truth (ENU reconstructed from NED packets).
+        np.testing.assert_allclose(link.states_enu[0], sim.true_states[0], atol=1e-4)
+        assert sim.stats["commands_unsupported"] == 0
+    finally:
+        sim.close()
+        link.close()
+
+
+def test_twelve_vehicles_at_once() -> None:
+    sim, link = make(12, "px4")
+    try:
+        fly(sim, link)
+        assert sim.armed.all() and set(sim.modes) == {"OFFBOARD"}
+        assert link.sysids == list(range(1, 13))
+        np.testing.assert_allclose(link.states_enu, sim.true_states, atol=1e-4)
+    finally:
+        sim.close()
+        link.close()
+
+
+def test_offboard_refused_without_setpoint_stream() -> None:
+    sim, link = make(1, "px4")
+    try:
+        link.connect(5.0, step=sim.tick)
+        link.command(0, mavlink2.MAV_CMD_DO_SET_MODE, 1, Px4MainMode.OFFBOARD)
+        for _ in range(3):
+            tick(sim, link, None)
+        assert link.command_result(0, mavlink2.MAV_CMD_DO_SET_MODE) == mavlink2.MAV_RESULT_DENIED
+        assert sim.modes[0] != "OFFBOARD"
+        assert any("Offboard denied" in t for t in link.statustext(0))
+    finally:
+        sim.close()
+        link.close()
+
+
+def test_failsafe_after_stream_stops() -> None:
+    sim, link = make(1, "px4", failsafe_land_after_s=2.0)
+    try:
+        _, goal = fly(sim, link)
+        for _ in range(11):  # 0.55 s of simulated time without setpoints
+            tick(sim, link, None)
+        assert sim.modes[0] == "AUTO_LOITER"
+        assert any("Failsafe" in t for t in link.statustext(0))
+        z0 = sim.true_states[0, 2]
+        for _ in range(60):  # 3 s more: the hold times out and the vehicle lands
+            tick(sim, link, None)
+        assert sim.modes[0] == "AUTO_LAND"
+        assert sim.true_states[0, 2] < z0 - 0.3
+    finally:
+        sim.close()
+        link.close()
+
+
+def run_recorded(tmp: Path, loss: float) -> tuple[np.ndarray, bytes]:
+    tlog = tmp / "run.tlog"
+    sim, link = make(
+        3, "px4", tlog_path=tlog, link_loss=loss, rng=np.random.default_rng(1),
+        link_rng=np.random.default_rng(2), client_loss=loss,
+    )  # fmt: skip
+    traj = []
+    try:
+        link.connect(5.0, step=sim.tick)
+        link.start(2.5, step=sim.tick)
+        goal = link.states_enu[:, 0:3] + STEP + [0, 0, 2.5]
+        for _ in range(40):
+            traj.append(tick(sim, link, goal))
+    finally:
+        sim.close()
+        link.close()
+    return np.concatenate(traj), tlog.read_bytes()
+
+
+def test_lockstep_runs_are_bit_identical(tmp_path: Path) -> None:
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    a_states, a_log = run_recorded(tmp_path / "a", 0.05)
+    b_states, b_log = run_recorded(tmp_path / "b", 0.05)
+    assert a_states.tobytes() == b_states.tobytes()
+    assert a_log == b_log
+    assert len(a_log) > 10_000
+
+
+def test_tlog_reads_back_with_every_message(tmp_path: Path) -> None:
+    states, raw = run_recorded(tmp_path, 0.0)
+    conn = mavutil.mavlink_connection(str(tmp_path / "run.tlog"), dialect="common")
+    msgs = []
+    while (m := conn.recv_match()) is not None:
+        msgs.append(m)
+    kinds = {m.get_type() for m in msgs}
+    assert "BAD_DATA" not in kinds
+    assert {"HEARTBEAT", "LOCAL_POSITION_NED", "ATTITUDE", "COMMAND_LONG", "COMMAND_ACK",
+            "SET_POSITION_TARGET_LOCAL_NED", "NAMED_VALUE_INT"} <= kinds  # fmt: skip
+    # Every packet is intact: re-encoding length adds up to the file size (8-byte stamps).
+    assert sum(len(m.get_msgbuf()) + 8 for m in msgs) == len(raw)
+    stamps = np.array([m._timestamp for m in msgs])
+    assert np.all(np.diff(stamps) >= 0) and stamps[0] == pytest.approx(1_577_836_800.0)
+
+
+def test_wrong_key_does_not_move_a_signed_vehicle() -> None:
+    key = bytes(range(32))
+    sim, link = make(1, "encircle", airborne=True, signing_key=key)
+    try:
+        link.connect(5.0, step=sim.tick)
+        hold = sim.true_states[0, 0:3].copy()
+        addr = sim.addresses()[0].split(":")
+        for bad_key in (bytes(32), None):
+            attacker = mavutil.mavlink_connection(f"udpout:{addr[1]}:{addr[2]}", source_system=255)
+            if bad_key is not None:
+                attacker.setup_signing(bad_key, sign_outgoing=True,
+                                       initial_timestamp=signing_timestamp(sim.time_s) + 10)  # fmt: skip
+            for _ in range(30):
+                attacker.mav.set_position_target_local_ned_send(
+                    0, 1, 1, mavlink2.MAV_FRAME_LOCAL_NED, 3576, 20.0, 20.0, -5.0,
+                    0, 0, 0, 0, 0, 0, 0, 0,
+                )  # fmt: skip
+                attacker.mav.command_long_send(1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0)
+                tick(sim, link, None)
+            attacker.close()
+        assert sim.modes[0] != "OFFBOARD"
+        np.testing.assert_allclose(sim.true_states[0, 0:3], hold, atol=0.05)
+        assert sim.stats["rejected_unsigned"] >= 120
+    finally:
+        sim.close()
+        link.close()
+
+
+@pytest.mark.skipif(importlib.util.find_spec("bridge.cosim") is None, reason="no bridge.cosim")
+def test_fmu_physics_flies_like_numpy() -> None:
+    pytest.importorskip("fmpy")
+    sim = Simulator(specs(2, True), mode="lockstep", flavour="encircle", physics="fmu")
+    link = FleetLink(sim.addresses(), "encircle", lockstep=True)
+    try:
+        _, goal = fly(sim, link)
+        np.testing.assert_allclose(sim.true_states[:, 0:3], goal, atol=0.3)
+    finally:
+        sim.close()
+        link.close()
