@@ -1,9 +1,9 @@
 """Collision avoidance: desired setpoints in, safe position + velocity setpoints out.
 
 The decision logic (search, allocation, formation, herding) says where each vehicle should be and
-how fast it should move there (``desired_pos``, ``desired_vel``, ENU). :class:`Avoidance` returns the
-setpoints to send (position with velocity feed-forward). A vehicle that no obstacle influences gets
-its desired setpoints unchanged, so formation tracking is not disturbed away from obstacles. An
+how fast it should move there (``desired_pos``, ``desired_vel``, ENU). :class:`Avoidance` returns
+the setpoints to send (position with velocity feed-forward). A vehicle that no obstacle influences
+gets its desired setpoints unchanged, so formation tracking is not disturbed away from obstacles. An
 influenced vehicle gets a velocity command and a position setpoint one lead time along it:
 
     v_cmd = clip(desired_vel + F_att + F_rep, max_speed)  (then, in "safe" mode, the braking
@@ -99,7 +99,7 @@ class AvoidanceParams:
     margin_m: float = 0.3
     max_accel_mps2: float = G_MPS2 * float(np.tan(MAX_TILT_RAD))
     brake_fraction: float = 0.7
-    response_time_s: float = 0.3
+    response_time_s: float = 0.5
     distance_factor_cap_m: float | None = 5.0
     projection_passes: int = 6
     lead_time_s: float | None = None
@@ -115,13 +115,17 @@ class AvoidanceParams:
             raise ValueError("brake_fraction: expected a value in (0, 1]")
 
 
-def stopping_distance(speed_mps: FloatArray, decel_mps2: FloatArray, tau_s: float) -> FloatArray:
+def stopping_distance(
+    speed_mps: FloatArray | float, decel_mps2: FloatArray | float, tau_s: float
+) -> FloatArray:
     """Distance covered while reacting for ``tau_s`` then braking: ``w tau + w^2 / (2 a)`` [m]."""
     w = np.maximum(np.asarray(speed_mps, dtype=np.float64), 0.0)
     return w * tau_s + w**2 / (2.0 * np.asarray(decel_mps2, dtype=np.float64))
 
 
-def allowed_closing_speed(clearance_m: FloatArray, decel_mps2: FloatArray, tau_s: float) -> FloatArray:
+def allowed_closing_speed(
+    clearance_m: FloatArray | float, decel_mps2: FloatArray | float, tau_s: float
+) -> FloatArray:
     """The closing speed W that stops within ``clearance_m``: ``W tau + W^2/(2a) = clearance``.
 
     Negative clearance (overlap) gives a separating speed ``clearance / tau`` [m/s].
@@ -168,7 +172,11 @@ class Avoidance:
             raise ValueError("dt_s: expected a positive period")
         self.dt_s = float(dt_s)
         self.n = world.n
-        coop = np.ones(self.n, dtype=bool) if cooperative is None else np.asarray(cooperative, dtype=bool)
+        coop = (
+            np.ones(self.n, dtype=bool)
+            if cooperative is None
+            else np.asarray(cooperative, dtype=bool)
+        )
         if coop.shape != (self.n,):
             raise ValueError(f"cooperative: expected shape ({self.n},), got {coop.shape}")
         self.cooperative = coop
@@ -178,24 +186,27 @@ class Avoidance:
         self.lead_time_s = self.dt_s if params.lead_time_s is None else params.lead_time_s
         self.margin_m = params.margin_m if self.safe else 0.0
         self.offset_building = self.body_radius_m + self.margin_m if self.safe else np.zeros(self.n)
-        # Largest reach a query needs: influence radius at the largest closing speed.
-        vmax = float(self.max_speed_mps.max(initial=0.0))
-        rmax = float(self.body_radius_m.max(initial=0.0))
+        # Query reach: the influence radius at the largest possible closing speed.
+        self.building_reach_m: FloatArray = np.full(self.n, params.rho0_m)
+        self.pair_reach_m = params.rho0_m
+        self._worst_pair_m = 0.0
         if self.safe:
+            a = self.decel_mps2
             self.building_reach_m = (
                 self.offset_building
                 + params.rho0_m
-                + stopping_distance(self.max_speed_mps, self.decel_mps2, self.tau_s)
+                + stopping_distance(self.max_speed_mps, a, self.tau_s)
             )
-            self.pair_reach_m = (
-                2 * rmax
-                + self.margin_m
-                + params.rho0_m
-                + float(stopping_distance(2 * vmax, self.decel_mps2, self.tau_s))
+            v_coop = float(self.max_speed_mps[coop].max(initial=0.0))
+            v_other = float(self.max_speed_mps[~coop].max(initial=0.0))
+            worst = max(
+                float(stopping_distance(2.0 * v_coop, 2.0 * a, self.tau_s)),
+                float(stopping_distance(v_coop + v_other, a, self.tau_s)) if v_other else 0.0,
+                float(stopping_distance(2.0 * v_other, a, self.tau_s)),
             )
-        else:
-            self.building_reach_m = np.full(self.n, params.rho0_m)
-            self.pair_reach_m = params.rho0_m
+            rmax = float(self.body_radius_m.max(initial=0.0))
+            self.pair_reach_m = 2.0 * rmax + self.margin_m + params.rho0_m + worst
+            self._worst_pair_m = worst
         self.last_active = np.zeros(self.n, dtype=bool)
 
     def __call__(
@@ -248,7 +259,9 @@ class Avoidance:
             cap = None
         influenced = clearance <= rho0
 
-        q_apf = p[veh] - away * dist[:, None]  # q itself, or mirrored for a centre inside a building
+        q_apf = (
+            p[veh] - away * dist[:, None]
+        )  # q itself, or mirrored for a centre inside a building
         f_rep = repulsive_force(
             p[veh], q_apf, goal[veh], prm.k_rep, rho0, prm.n, offset, prm.dims, cap
         )
@@ -290,8 +303,24 @@ class Avoidance:
         """One row per (vehicle, obstacle) in reach: vehicle index, obstacle point and velocity,
         sign of the centre distance (-1 inside a building), offset (radii + margin), planning
         deceleration, reciprocal flag."""
-        vb, _, db, qb = self.world.buildings_within(p, self.building_reach_m)
-        i, j, _ = self.world.vehicle_pairs_within(self.pair_reach_m)
+        # A vehicle faster than its rated top speed widens the reach (quantised to 10 m so that
+        # the broad phase keeps a few cached managers).
+        speed = np.linalg.norm(v, axis=1)
+        reach_b = self.building_reach_m
+        reach_p = self.pair_reach_m
+        if self.safe and np.any(speed > self.max_speed_mps):
+            reach_b = np.maximum(
+                reach_b,
+                self.offset_building
+                + self.params.rho0_m
+                + stopping_distance(speed, self.decel_mps2, self.tau_s),
+            )
+            extra = float(stopping_distance(2.0 * speed.max(), self.decel_mps2, self.tau_s))
+            reach_p = max(
+                reach_p, 10.0 * np.ceil((self.pair_reach_m - self._worst_pair_m + extra) / 10.0)
+            )
+        vb, _, db, qb = self.world.buildings_within(p, reach_b)
+        i, j, _ = self.world.vehicle_pairs_within(reach_p)
         src = np.concatenate([i, j])
         dst = np.concatenate([j, i])
         veh = np.concatenate([vb, src]).astype(np.intp)
