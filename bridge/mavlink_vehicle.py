@@ -355,7 +355,10 @@ class MavlinkVehicle:
                 continue
             self.stats.packets_in += 1
             accepted.append(msg)
-            self.handle(msg, now_us)
+            try:
+                self.handle(msg, now_us)
+            except (ValueError, OverflowError):  # a malformed field must not stop the vehicle
+                self.stats.junk += 1
         return accepted
 
     # ----------------------------------------------------------------- message handling
@@ -427,7 +430,7 @@ class MavlinkVehicle:
         self.stats.commands += 1
         result = mavlink2.MAV_RESULT_UNSUPPORTED
         if command == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
-            result = self._cmd_arm(p[0] > 0.5, int(p[1]) == PX4_FORCE_MAGIC)
+            result = self._cmd_arm(p[0] > 0.5, math.isfinite(p[1]) and int(p[1]) == PX4_FORCE_MAGIC)
         elif command == mavlink2.MAV_CMD_DO_SET_MODE:
             result = self._cmd_set_mode(p[0], p[1], p[2])
         elif command == mavlink2.MAV_CMD_NAV_TAKEOFF:

@@ -1,0 +1,81 @@
+"""MAVSDK (native binding, mavsdk >= 4) flies a simulated vehicle in real time.
+
+Real time with generous timeouts; marked slow. MAVSDK listens on a free 127.0.0.1 port that the
+vehicle sends to (PX4-style ``udpin``).
+"""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from bridge.ports import PortPlan
+from bridge.simulator import Simulator, VehicleSpec
+
+P = {"m": 1.0, "g": 9.81, "Jxx": 0.03, "Jyy": 0.03, "Jzz": 0.04, "l": 0.2, "d": 3.13e-5}
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def wait_for(pred, timeout_s: float, what: str) -> None:  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout_s
+    while not pred():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.1)
+
+
+@pytest.mark.slow
+def test_mavsdk_arms_offboards_and_flies() -> None:
+    mavsdk = pytest.importorskip("mavsdk")
+    from mavsdk.plugins.action import Action
+    from mavsdk.plugins.offboard import Offboard, PositionNedYaw
+    from mavsdk.plugins.telemetry import Telemetry
+
+    port = free_port()
+    plan = PortPlan("127.0.0.1", (0,), (port,), (None,))
+    spec = VehicleSpec("uav0", 1, P, np.zeros(12), 18.0, airborne=False)
+    sim = Simulator([spec], mode="realtime", flavour="px4", ports=plan, physics="numpy")
+    stop = threading.Event()
+    loop = threading.Thread(target=sim.run_realtime, args=(stop,), daemon=True)
+    loop.start()
+    drone = mavsdk.Mavsdk(
+        mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)
+    )
+    try:
+        drone.add_any_connection(f"udpin://127.0.0.1:{port}")
+        system = drone.first_autopilot(20.0)
+        assert system is not None, "MAVSDK found no autopilot"
+        action, offboard, telemetry = Action(system), Offboard(system), Telemetry(system)
+        action.arm()
+        wait_for(lambda: bool(sim.armed[0]), 10.0, "armed")
+        offboard.set_position_ned(PositionNedYaw(0.0, 0.0, -3.0, 0.0))
+        time.sleep(1.5)  # PX4: setpoints must stream over 1 s before OFFBOARD
+        offboard.start()
+        wait_for(lambda: sim.modes[0] == "OFFBOARD", 10.0, "OFFBOARD")
+        offboard.set_position_ned(PositionNedYaw(8.0, 6.0, -3.0, 90.0))
+        goal_enu = np.array([6.0, 8.0, 3.0])
+        wait_for(
+            lambda: np.linalg.norm(sim.true_states[0, 0:3] - goal_enu) < 0.3, 60.0, "arrival"
+        )
+        time.sleep(1.0)
+        pv = telemetry.position_velocity_ned()
+        truth = sim.true_states[0]
+        got = np.array([pv.position.east_m, pv.position.north_m, -pv.position.down_m])
+        np.testing.assert_allclose(got, truth[0:3], atol=0.3)  # telemetry matches the simulation
+        assert telemetry.armed()
+        assert abs(truth[8]) < 0.1  # NED yaw 90 deg (East) is ENU yaw 0
+        offboard.stop()
+    finally:
+        drone.destroy()
+        stop.set()
+        loop.join(10.0)
+        sim.close()
