@@ -115,7 +115,9 @@ def distance_factor_gradient(
     return grad
 
 
-def _rho(pos: FloatArray, obstacle_point: FloatArray, offset: FloatArray | float) -> tuple[FloatArray, FloatArray]:
+def _rho(
+    pos: FloatArray, obstacle_point: FloatArray, offset: FloatArray | float
+) -> tuple[FloatArray, FloatArray]:
     """Clearance rho (k,) and its gradient (k, 3)."""
     r = np.asarray(pos, dtype=np.float64) - np.asarray(obstacle_point, dtype=np.float64)
     dist = np.linalg.norm(r, axis=-1)

@@ -103,7 +103,9 @@ class CollisionWorld:
             raise ValueError("body_radius_m: radii must be positive")
         self.n = self.body_radius_m.shape[0]
         self._request = fcl.DistanceRequest(enable_nearest_points=True, enable_signed_distance=True)
-        self._building_geoms = [fcl.Cylinder(float(r), 2.0 * float(cz)) for _, _, cz, r in self.cylinders]
+        self._building_geoms = [
+            fcl.Cylinder(float(r), 2.0 * float(cz)) for _, _, cz, r in self.cylinders
+        ]
         self._building_index = {id(g): k for k, g in enumerate(self._building_geoms)}
         self._building_objs = [
             fcl.CollisionObject(g, fcl.Transform(row[:3].copy()))
@@ -148,7 +150,10 @@ class CollisionWorld:
         key = float(range_m)
         if key not in self._range_managers:
             geoms = [fcl.Sphere(0.5 * key) for _ in range(self.n)]
-            objs = [fcl.CollisionObject(g, fcl.Transform(p.copy())) for g, p in zip(geoms, self.pos_enu, strict=True)]
+            objs = [
+                fcl.CollisionObject(g, fcl.Transform(p.copy()))
+                for g, p in zip(geoms, self.pos_enu, strict=True)
+            ]
             manager = fcl.DynamicAABBTreeCollisionManager()
             manager.registerObjects(objs)
             manager.setup()

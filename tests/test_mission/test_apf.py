@@ -27,7 +27,9 @@ def test_attractive_force_is_negative_gradient_and_vanishes_at_goal() -> None:
     assert np.all(apf.attractive_force(goal, goal, 1.7) == 0.0)
 
 
-@pytest.mark.parametrize(("n", "dims", "cap"), [(2.0, 3, None), (3.0, 3, None), (2.0, 2, None), (2.0, 3, 1.5)])
+@pytest.mark.parametrize(
+    ("n", "dims", "cap"), [(2.0, 3, None), (3.0, 3, None), (2.0, 2, None), (2.0, 3, 1.5)]
+)
 def test_repulsive_force_is_negative_gradient(n: float, dims: int, cap: float | None) -> None:
     rng = np.random.default_rng(1)
     k = 200
@@ -60,7 +62,9 @@ def test_repulsive_force_is_zero_beyond_influence_radius() -> None:
     assert np.all(f == 0.0)
     assert np.all(apf.repulsive_potential(outside, obstacle, goal, 30.0, 1.2, 2.0) == 0.0)
     inside = direction * 1.0
-    assert np.all(np.linalg.norm(apf.repulsive_force(inside, obstacle, goal, 30.0, 1.2, 2.0), axis=1) > 0)
+    assert np.all(
+        np.linalg.norm(apf.repulsive_force(inside, obstacle, goal, 30.0, 1.2, 2.0), axis=1) > 0
+    )
 
 
 def test_paper_2d_distance_factor_ignores_height() -> None:

@@ -70,7 +70,7 @@ def test_sphere_sphere_pairs_match_centre_distances() -> None:
     # After moving, the broad phase follows.
     p2 = p + rng.normal(0, 2.0, size=p.shape)
     world.update(p2)
-    i2, j2, _ = world.vehicle_pairs_within(4.0)
+    i2, _j2, _ = world.vehicle_pairs_within(4.0)
     full2 = np.linalg.norm(p2[:, None] - p2[None], axis=2)
     assert len(i2) == int(np.triu(full2 < 4.0, k=1).sum())
 

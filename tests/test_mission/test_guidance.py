@@ -115,7 +115,9 @@ def test_uav_does_not_ram_non_cooperative_target() -> None:
 def tetrahedron(rho: float) -> np.ndarray:
     k = np.deg2rad(109.47)
     m = np.deg2rad([0.0, 120.0, 240.0])
-    others = rho * np.stack([np.sin(k) * np.cos(m), np.sin(k) * np.sin(m), np.full(3, np.cos(k))], axis=1)
+    others = rho * np.stack(
+        [np.sin(k) * np.cos(m), np.sin(k) * np.sin(m), np.full(3, np.cos(k))], axis=1
+    )
     return np.vstack([[0.0, 0.0, rho], others])
 
 

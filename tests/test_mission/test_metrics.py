@@ -14,12 +14,14 @@ DT = 0.01
 
 def states_from(pos: np.ndarray) -> np.ndarray:
     """(k, n, 3) positions -> (k, n, 12) states."""
-    x = np.zeros(pos.shape[:2] + (N_STATE,))
+    x = np.zeros((*pos.shape[:2], N_STATE))
     x[:, :, 0:3] = pos
     return x
 
 
-def feed(rec: MetricsRecorder, t: np.ndarray, pos: np.ndarray, teams: list[TeamInfo], block: int) -> None:
+def feed(
+    rec: MetricsRecorder, t: np.ndarray, pos: np.ndarray, teams: list[TeamInfo], block: int
+) -> None:
     for s in range(0, len(t), block):
         rec.update(t[s : s + block], states_from(pos[s : s + block]), teams)
 
@@ -62,7 +64,7 @@ def test_min_distances_and_one_collision_onset(block: int) -> None:
     kinds = sorted((e["pair"][0], e["pair"][1]) for e in s["collision_events"])
     assert s["collisions"] == 2
     assert kinds == [("tgt", "uav3"), ("uav0", "uav1")]
-    onset = [e for e in s["collision_events"] if e["pair"] == ["uav0", "uav1"]][0]
+    onset = next(e for e in s["collision_events"] if e["pair"] == ["uav0", "uav1"])
     assert onset["time_s"] == pytest.approx(t[np.argmax(d01 < 0.6)])
 
 
@@ -71,7 +73,9 @@ def test_building_collision_counted_once_per_entry() -> None:
     pos = np.zeros((len(t), 1, 3))
     pos[:, 0, 0] = 2.2 + 0.5 * np.cos(2 * np.pi * t / 3.0)  # in and out of the wall twice
     pos[:, 0, 2] = 1.0
-    rec = MetricsRecorder(["searcher"], ["u"], np.array([0.3]), np.array([[0.0, 0.0, 2.0, 2.0]]), 3.0)
+    rec = MetricsRecorder(
+        ["searcher"], ["u"], np.array([0.3]), np.array([[0.0, 0.0, 2.0, 2.0]]), 3.0
+    )
     feed(rec, t, pos, [], 50)
     inside = pos[:, 0, 0] - 2.0 < 0.3
     onsets = int(np.sum(inside[1:] & ~inside[:-1]) + inside[0])
@@ -92,7 +96,9 @@ def test_hold_completion_across_blocks() -> None:
     assert held[-1]
 
 
-def formation_case(capture_start: float, herd_start: float) -> tuple[np.ndarray, np.ndarray, TeamInfo]:
+def formation_case(
+    capture_start: float, herd_start: float
+) -> tuple[np.ndarray, np.ndarray, TeamInfo]:
     t = np.arange(0.0, 30.0, DT)
     offsets = np.array([[0, 0, 3.0], [2.83, 0, -1.0], [-1.41, 2.45, -1.0], [-1.41, -2.45, -1.0]])
     spot = np.array([0.0, 0.0, 5.0])
@@ -120,7 +126,9 @@ def formation_case(capture_start: float, herd_start: float) -> tuple[np.ndarray,
 def test_capture_herd_timing_and_radius_error() -> None:
     t, pos, team = formation_case(capture_start=4.0, herd_start=10.0)
     names = ["l", "a", "b", "c", "T"]
-    rec = MetricsRecorder(["searcher"] * 4 + ["target"], names, np.full(5, 0.3), np.zeros((0, 4)), 3.0)
+    rec = MetricsRecorder(
+        ["searcher"] * 4 + ["target"], names, np.full(5, 0.3), np.zeros((0, 4)), 3.0
+    )
     feed(rec, t, pos, [team], 100)
     (tgt,) = rec.summary()["targets"]
     assert tgt["id"] == "T" and tgt["leader"] == "l" and tgt["members"] == ["l", "a", "b", "c"]
@@ -139,7 +147,9 @@ def test_herd_requires_capture() -> None:
     # The target reaches its spot at 10 s but the members are only in place from 12 s:
     # herding counts from the completed capture (15 s), so herded at 20 s.
     t, pos, team = formation_case(capture_start=12.0, herd_start=10.0)
-    rec = MetricsRecorder(["searcher"] * 4 + ["target"], list("labcT"), np.full(5, 0.3), np.zeros((0, 4)), 3.0)
+    rec = MetricsRecorder(
+        ["searcher"] * 4 + ["target"], list("labcT"), np.full(5, 0.3), np.zeros((0, 4)), 3.0
+    )
     feed(rec, t, pos, [team], 256)
     (tgt,) = rec.summary()["targets"]
     assert tgt["captured_s"] == pytest.approx(15.0)
