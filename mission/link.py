@@ -99,6 +99,8 @@ class _Vehicle:
     last_sp: mavlink2.MAVLink_message | None = None
     last_sp_s: float = -math.inf
     mode_tries: int = 0
+    local_enu: FloatArray | None = None
+    origin_known: bool = False
 
 
 def _parse_address(addr: str) -> tuple[str, str, int]:
@@ -136,7 +138,8 @@ class FleetLink:
     origin_offsets_enu : array_like (n, 3), optional
         World position [m, ENU] of each vehicle's LOCAL_NED origin; default zeros.
     geodetic_reference : frames.GeodeticReference, optional
-        When given, positions come from GLOBAL_POSITION_INT about this point.
+        When given, positions come from GLOBAL_POSITION_INT about this point (flat earth), and
+        each vehicle's origin offset is measured once as GPS position minus LOCAL_POSITION_NED.
     link_loss, link_latency_s, rng
         Injected loss and latency on outgoing payload (never on the barrier).
     source_system : int
@@ -515,13 +518,18 @@ class FleetLink:
             v.armed = bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
             v.custom_mode, v.autopilot = msg.custom_mode, msg.autopilot
         elif kind == "LOCAL_POSITION_NED":
+            v.local_enu = frames.ned_to_enu_pos([msg.x, msg.y, msg.z])
             if self.geodetic_reference is None:
-                s[0:3] = frames.ned_to_enu_pos([msg.x, msg.y, msg.z]) + self.origin_offsets_enu[i]
+                s[0:3] = v.local_enu + self.origin_offsets_enu[i]
             s[3:6] = frames.ned_to_enu_vel([msg.vx, msg.vy, msg.vz])
             v.have_pos = True
         elif kind == "GLOBAL_POSITION_INT" and self.geodetic_reference is not None:
             lla = [msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3]
             s[0:3] = frames.ned_to_enu_pos(frames.geodetic_to_ned(lla, self.geodetic_reference))
+            if v.local_enu is not None and not v.origin_known:
+                # The vehicle's LOCAL_NED origin in the shared frame, for outgoing setpoints.
+                self.origin_offsets_enu[i] = s[0:3] - v.local_enu
+                v.origin_known = True
         elif kind == "ATTITUDE":
             s[6:9] = frames.euler_ned_to_enu([msg.roll, msg.pitch, msg.yaw])
             s[9:12] = frames.rates_frd_to_flu([msg.rollspeed, msg.pitchspeed, msg.yawspeed])
@@ -556,8 +564,9 @@ class FleetLink:
                 for msg_id in TELEMETRY_IDS:
                     self.command(i, mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
         self._heartbeat()
+        gps = self.geodetic_reference is not None
         done = all(v.sysid is not None and v.have_pos and v.have_att and not v.commands
-                   for v in self._vehicles)  # fmt: skip
+                   and (v.origin_known or not gps) for v in self._vehicles)  # fmt: skip
         if (
             not done
             and self._connect_deadline_s is not None

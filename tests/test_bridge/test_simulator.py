@@ -108,7 +108,7 @@ def test_offboard_refused_without_setpoint_stream() -> None:
 def test_failsafe_after_stream_stops() -> None:
     sim, link = make(1, "px4", failsafe_land_after_s=2.0)
     try:
-        _, goal = fly(sim, link)
+        fly(sim, link)
         for _ in range(11):  # 0.55 s of simulated time without setpoints
             tick(sim, link, None)
         assert sim.modes[0] == "AUTO_LOITER"
@@ -153,7 +153,7 @@ def test_lockstep_runs_are_bit_identical(tmp_path: Path) -> None:
 
 
 def test_tlog_reads_back_with_every_message(tmp_path: Path) -> None:
-    states, raw = run_recorded(tmp_path, 0.0)
+    _, raw = run_recorded(tmp_path, 0.0)
     conn = mavutil.mavlink_connection(str(tmp_path / "run.tlog"), dialect="common")
     msgs = []
     while (m := conn.recv_match()) is not None:
@@ -178,8 +178,8 @@ def test_wrong_key_does_not_move_a_signed_vehicle() -> None:
         for bad_key in (bytes(32), None):
             attacker = mavutil.mavlink_connection(f"udpout:{addr[1]}:{addr[2]}", source_system=255)
             if bad_key is not None:
-                attacker.setup_signing(bad_key, sign_outgoing=True,
-                                       initial_timestamp=signing_timestamp(sim.time_s) + 10)  # fmt: skip
+                stamp = signing_timestamp(sim.time_s) + 10
+                attacker.setup_signing(bad_key, sign_outgoing=True, initial_timestamp=stamp)
             for _ in range(30):
                 attacker.mav.set_position_target_local_ned_send(
                     0, 1, 1, mavlink2.MAV_FRAME_LOCAL_NED, 3576, 20.0, 20.0, -5.0,
