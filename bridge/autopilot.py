@@ -5,10 +5,14 @@ One call computes the inputs ``U = [U1, U2, U3, U4]`` of the whole fleet from it
 (``bridge/setpoints.py``). Pure: no time, no memory between calls. Per vehicle, with ``e``
 the position error (zero on a velocity-only setpoint) and ``e' = vel_ref - vel``:
 
-Altitude (eq. 8 with drag compensation; vertical speed limited to the vehicle's max speed)::
+Altitude (eq. 8 with drag compensation, a braking curve far away and a speed limit)::
 
-    vz_cmd = clip(vz_ref + K1/L1 e_z, -v_max, v_max)
-    az     = L1 (vz_cmd - vz) + az_ref          (= K1 e_z + L1 e'_z + az_ref unclipped, eq. 9)
+    vz_cmd = clip(vz_ref + sign(e_z) min(K1/L1 |e_z|, sqrt(2 a_brake |e_z|)), +-vz_cap)
+    az     = L1 (vz_cmd - vz) + az_ref          (= K1 e_z + L1 e'_z + az_ref near the setpoint,
+                                                 eq. 9)
+
+with ``vz_cap = v_max max(|w_z| / |w|, 0.2)`` and ``w = e + (1 s) vel_ref`` the way to go, so a
+long diagonal climbs and travels together.
     U1     = m (g + az + d vz) / (cos phi cos theta),   clipped to [0, thrust_max]
 
 Horizontal position (Sugeno fuzzy, ``bridge/fuzzy.py``, per world axis) plus feed-forward::
@@ -66,6 +70,11 @@ class AutopilotGains:
     K4, L4 : heading feedback [1/s^2], [1/s] (eq. 10)
     max_tilt_rad : limit on the total tilt ``acos(cos phi cos theta)`` [rad]
     governor_gain_s_per_m : speed governor slope [s/m] (tilt component per m/s under the cap)
+    brake_z_mps2 : vertical braking the altitude command plans with [m/s^2]: far from the
+        setpoint the vertical speed command is ``sqrt(2 a |e_z|)`` instead of ``K1/L1 |e_z|``
+        (they meet at ``|e_z| = 2 a (L1/K1)^2 = 3.1 m``; eq. 9 holds exactly inside)
+    min_vertical_speed_fraction : the vertical speed limit is ``v_max`` times the vertical share
+        of the way to go (``e + 1 s * vel_ref``), at least this fraction
     thrust_max_g : default thrust bound as a multiple of the weight ``m g`` (when the autopilot
         is not given ``thrust_max_n``)
     pd_kp_per_m, pd_kd_s_per_m : gains of the PD baseline (``ref = kp e + kd e'``), equal to the
@@ -81,8 +90,10 @@ class AutopilotGains:
     K4: float = 0.09
     L4: float = 0.61
     max_tilt_rad: float = math.radians(30.0)
-    governor_gain_s_per_m: float = 0.5
+    governor_gain_s_per_m: float = 0.2
     thrust_max_g: float = 3.0
+    brake_z_mps2: float = 4.9
+    min_vertical_speed_fraction: float = 0.2
     pd_kp_per_m: float = 0.25
     pd_kd_s_per_m: float = 1.0 / 3.0
 
@@ -186,7 +197,16 @@ class Autopilot:
 
         # altitude, eq. 8/9 with the vertical speed limited
         vz = vel[:, 2]
-        vz_cmd = np.clip(vref[:, 2] + g.K1 / g.L1 * err[:, 2], -vmax, vmax)
+        ez = err[:, 2]
+        # the speed budget is shared along the way to go (err + 1 s of setpoint velocity)
+        way = err + vref * 1.0
+        way_norm = np.sqrt(np.sum(way * way, axis=1))
+        frac_z = np.where(
+            way_norm > 0.0, np.abs(way[:, 2]) / np.where(way_norm > 0, way_norm, 1.0), 1.0
+        )
+        vz_cap = vmax * np.maximum(frac_z, g.min_vertical_speed_fraction)
+        approach = np.minimum(g.K1 / g.L1 * np.abs(ez), np.sqrt(2.0 * g.brake_z_mps2 * np.abs(ez)))
+        vz_cmd = np.clip(vref[:, 2] + np.sign(ez) * approach, -vz_cap, vz_cap)
         fz = pr.g + g.L1 * (vz_cmd - vz) + aref[:, 2] + pr.d * vz  # U1 cos(phi)cos(theta)/m
 
         # horizontal: fuzzy feedback plus acceleration feed-forward, world axes

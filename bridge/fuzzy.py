@@ -4,7 +4,8 @@ One axis at a time (the autopilot applies it to world X and world Y): the inputs
 
 - distance ``d = |e|`` [m], with ``e = pos_ref - pos`` the signed position error on the axis;
 - closing speed ``c = -sign(e) e'`` [m/s], with ``e' = vel_ref - vel``: the rate at which the
-  distance shrinks (positive closing, negative opening). ``sign(0)`` is taken as +1.
+  distance shrinks (positive closing, negative opening). At ``e = 0`` the sign of ``-e'``
+  stands in for ``sign(e)`` (the limit from either side).
 
 The output ``ref = sign(e) f(d, c)`` in [-0.5, 0.5] is the desired ``s7 = sin(theta) cos(phi)``
 (world X) or the desired ``-s8 = -sin(phi)`` (world Y) at zero yaw, i.e. about 30 degrees of tilt.
@@ -29,20 +30,21 @@ The rule base (``DEFAULT_RULES``) contains the paper's four rules verbatim, with
 It completes them with the rules the print leaves out: (middle, slow) -> 0.5; opening speeds
 (negative c); a "near" term at 1.5 m so that the cell around the origin is exactly linear
 (``f = 0.25 d - c / 3``: a PD law with ``kp = 0.25 /m``, ``kd = 1/3 s/m``, which gives zero
-steady-state error); and far terms out to 50 m with closing speeds up to 20 m/s so that the
+steady-state error); and far terms out to 100 m with closing speeds up to 30 m/s so that the
 vehicle brakes in time from speed: along each distance row the output changes sign at the closing
 speed that the vehicle can still stop from at about 2.5 m/s^2 of braking. The constants are
-``clip((v_row - c) / 3, -0.5, 0.5)`` with ``v_row = 0, 1.125, 2.4, 4.8, 8, 13`` m/s for the
-distance terms at ``0, 1.5, 3.2, 8, 20, 50`` m (``bridge/README.md`` has the table).
+``clip((v_row - c) / 3, -0.5, 0.5)`` with ``v_row = 0, 1.125, 2.4, 4.8, 8, 13, 20`` m/s for the
+distance terms at ``0, 1.5, 3.2, 8, 20, 50, 100`` m (``bridge/README.md`` has the table).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import skfuzzy
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from mission.fleet import FloatArray
 
@@ -142,7 +144,52 @@ def sugeno(rules: RuleBase, distance_m: ArrayLike, closing_mps: ArrayLike) -> Fl
     return out
 
 
-def position_ref(rules: RuleBase, error_m: ArrayLike, error_rate_mps: ArrayLike) -> FloatArray:
+def _cell(x: FloatArray, centres: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
+    """Index of the left centre and the fraction inside the cell (shoulders clamp)."""
+    i = np.clip(np.searchsorted(centres, x, side="right") - 1, 0, centres.size - 2)
+    left, right = centres[i], centres[i + 1]
+    frac = np.clip((x - left) / (right - left), 0.0, 1.0)
+    return i, frac
+
+
+def sugeno_interp(rules: RuleBase, distance_m: ArrayLike, closing_mps: ArrayLike) -> FloatArray:
+    """The same output as ``sugeno``, computed as bilinear interpolation of the rule table.
+
+    With triangular partitions at most four rules fire, with weights ``(1 - a)(1 - b)``,
+    ``a (1 - b)``, ``(1 - a) b`` and ``a b`` (``a``, ``b`` the fractions of the inputs inside
+    their cells) that sum to one, so the Sugeno weighted average is exactly this interpolation.
+    About ten times faster than evaluating every membership function; a test checks that both
+    agree.
+
+    Parameters
+    ----------
+    rules : RuleBase
+    distance_m : (m,) array_like
+        Distances ``|e|`` [m], >= 0.
+    closing_mps : (m,) array_like
+        Closing speeds [m/s].
+
+    Returns
+    -------
+    (m,) float array
+    """
+    d = np.atleast_1d(np.asarray(distance_m, dtype=np.float64))
+    c = np.atleast_1d(np.asarray(closing_mps, dtype=np.float64))
+    i, a = _cell(d, rules.distance_m)
+    j, b = _cell(c, rules.closing_mps)
+    t = rules.table
+    out: FloatArray = (1.0 - a) * ((1.0 - b) * t[i, j] + b * t[i, j + 1]) + a * (
+        (1.0 - b) * t[i + 1, j] + b * t[i + 1, j + 1]
+    )
+    return out
+
+
+def position_ref(
+    rules: RuleBase,
+    error_m: ArrayLike,
+    error_rate_mps: ArrayLike,
+    method: Literal["interp", "sugeno"] = "interp",
+) -> FloatArray:
     """Fuzzy position controller output for signed errors, any shape.
 
     Parameters
@@ -153,6 +200,9 @@ def position_ref(rules: RuleBase, error_m: ArrayLike, error_rate_mps: ArrayLike)
     error_rate_mps : array_like, same shape
         ``e' = vel_ref - vel`` [m/s].
 
+    method : {"interp", "sugeno"}
+        ``sugeno_interp`` (fast, the default) or ``sugeno`` (every membership function).
+
     Returns
     -------
     float array, same shape
@@ -160,8 +210,11 @@ def position_ref(rules: RuleBase, error_m: ArrayLike, error_rate_mps: ArrayLike)
     """
     e = np.asarray(error_m, dtype=np.float64)
     de = np.asarray(error_rate_mps, dtype=np.float64)
-    sign = np.where(e < 0.0, -1.0, 1.0)
-    f = sugeno(rules, np.abs(e).ravel(), (-sign * de).ravel())
+    # at e = 0 the sign of -e' stands in (the limit from either side, since f(0, c) is odd):
+    # this keeps ref exactly odd and ref(0, 0) = 0
+    sign = np.where(e != 0.0, np.sign(e), -np.sign(de))
+    evaluate = sugeno_interp if method == "interp" else sugeno
+    f = evaluate(rules, np.abs(e).ravel(), (-sign * de).ravel())
     out: FloatArray = sign * f.reshape(e.shape)
     return out
 
@@ -177,10 +230,10 @@ def surface(
 
 # --- the default rule base -------------------------------------------------------------------
 
-_DISTANCE_M = (0.0, 1.5, 3.2, 8.0, 20.0, 50.0)
-_DISTANCE_NAMES = ("close", "near", "middle", "far", "very far", "remote")
-_CLOSING_POS = (1.5, 3.0, 5.0, 8.0, 13.0, 20.0)
-_CLOSING_POS_NAMES = ("fast", "faster", "5 m/s", "8 m/s", "13 m/s", "20 m/s")
+_DISTANCE_M = (0.0, 1.5, 3.2, 8.0, 20.0, 50.0, 100.0)
+_DISTANCE_NAMES = ("close", "near", "middle", "far", "very far", "remote", "very remote")
+_CLOSING_POS = (1.5, 3.0, 5.0, 8.0, 13.0, 20.0, 30.0)
+_CLOSING_POS_NAMES = ("fast", "faster", "5 m/s", "8 m/s", "13 m/s", "20 m/s", "30 m/s")
 _CLOSING_MPS = (*(-c for c in reversed(_CLOSING_POS)), 0.0, *_CLOSING_POS)
 _CLOSING_NAMES = (
     *(f"opening {n}" for n in reversed(_CLOSING_POS_NAMES)),
@@ -188,7 +241,7 @@ _CLOSING_NAMES = (
     *(f"closing {n}" for n in _CLOSING_POS_NAMES),
 )
 #: closing speed [m/s] at which each distance row changes sign (the braking curve)
-ROW_SPEED_MPS = (0.0, 1.125, 2.4, 4.8, 8.0, 13.0)
+ROW_SPEED_MPS = (0.0, 1.125, 2.4, 4.8, 8.0, 13.0, 20.0)
 #: slope of the rule constants against closing speed [s/m]
 SPEED_GAIN_S_PER_M = 1.0 / 3.0
 
