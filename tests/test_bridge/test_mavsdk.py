@@ -63,9 +63,7 @@ def test_mavsdk_arms_offboards_and_flies() -> None:
         wait_for(lambda: sim.modes[0] == "OFFBOARD", 10.0, "OFFBOARD")
         offboard.set_position_ned(PositionNedYaw(8.0, 6.0, -3.0, 90.0))
         goal_enu = np.array([6.0, 8.0, 3.0])
-        wait_for(
-            lambda: np.linalg.norm(sim.true_states[0, 0:3] - goal_enu) < 0.3, 60.0, "arrival"
-        )
+        wait_for(lambda: np.linalg.norm(sim.true_states[0, 0:3] - goal_enu) < 0.3, 60.0, "arrival")
         time.sleep(1.0)
         pv = telemetry.position_velocity_ned()
         truth = sim.true_states[0]
