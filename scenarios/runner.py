@@ -91,9 +91,7 @@ def given_spots(scn: Scenario) -> FloatArray:
     Rows are NaN for targets without ``spot_enu_m``: the mission parks those around the
     endpoint (``mission.formation.parking_spots``).
     """
-    rows = [
-        scn.vehicles[i].spot_enu_m or (math.nan, math.nan, math.nan) for i in scn.targets
-    ]
+    rows = [scn.vehicles[i].spot_enu_m or (math.nan, math.nan, math.nan) for i in scn.targets]
     return np.array(rows, dtype=np.float64).reshape(-1, 3)
 
 
@@ -109,11 +107,10 @@ class _Parts:
 def _mission_and_metrics(
     scn: Scenario, rng: np.random.Generator, spots: FloatArray
 ) -> tuple[Any, Any, Any]:
-    from mission.metrics import MetricsRecorder
-
     from mission.agents import Mission, MissionConfig
     from mission.collision import CollisionWorld
     from mission.guidance import Avoidance, AvoidanceParams
+    from mission.metrics import MetricsRecorder
 
     m = scn.mission
     lo, hi = arena_bounds(scn)
@@ -127,6 +124,7 @@ def _mission_and_metrics(
         max_speed_mps=vmax,
         body_radius_m=radii,
         dt_s=scn.mission_period_s,
+        cooperative=np.array([v.role == "searcher" for v in scn.vehicles]),
     )
     cfg = MissionConfig(
         roles=tuple(v.role for v in scn.vehicles),
@@ -319,7 +317,7 @@ def run(
                 break
             while faults and faults[0].at_s <= t_now - t0:
                 f = faults.pop(0)
-                sim.inject_fault(f.kind, scn.index_of(f.vehicle), duration_s=f.duration_s)
+                sim.inject_fault(f.kind, scn.index_of(f.vehicle))
                 writer.events(
                     [{"t_s": t_now - t0, "kind": "fault", "fault": f.kind, "vehicle": f.vehicle}]
                 )
@@ -332,13 +330,15 @@ def run(
             writer.events(mission.drain_events())
             t_now = float(t_blk[-1])
             if scn.output.timeseries and k % ts_every == 0:
-                writer.sample(t_now - t0, s_blk[-1], sim.setpoints_enu, sim.modes)
+                writer.sample(t_now - t0, s_blk[-1], sim.setpoints.pos, sim.modes)
             if k % 20 == 0:
                 writer.flush()
             link.receive()
-            captured = sum(1 for t in metrics.summary_targets() if t.get("captured_s") is not None)
+            tracks = list(metrics.targets.values())
+            captured = sum(1 for tr in tracks if tr.captured_s is not None)
             bar.update(t_now - t0, captured)
-            if done_at is None and _all_herded(metrics):
+            herded = sum(1 for tr in tracks if tr.herded_s is not None)
+            if done_at is None and herded == len(scn.targets):
                 done_at = t_now
             if done_at is not None and t_now - done_at >= 5.0:
                 break
@@ -391,24 +391,12 @@ def run(
     return summary
 
 
-def _all_herded(metrics: Any) -> bool:
-    targets = metrics.summary_targets()
-    return bool(targets) and all(t.get("herded_s") is not None for t in targets)
-
-
 def _lockstep_start(sim: Any, link: Any, scn: Scenario, stop: threading.Event) -> None:
-    """Connect and bring every vehicle into guided flight, ticking the simulation meanwhile."""
-    budget_ticks = int(60.0 / scn.mission_period_s)
-    link.begin(takeoff_alt_m=None)
-    for _ in range(budget_ticks):
-        if stop.is_set():
-            return
-        ready = link.poll_start()
-        sim.tick()
-        link.receive()
-        if ready:
-            return
-    raise TimeoutError("vehicles did not become ready for offboard control within 60 s")
+    """Connect and bring every vehicle into offboard flight, ticking the simulation meanwhile."""
+    alt = float(max(2.0, np.min(scn.start_positions_enu_m()[:, 2])))
+    link.connect(timeout_s=30.0, step=sim.tick)
+    if not stop.is_set():
+        link.start(takeoff_alt_m=alt, timeout_s=60.0, step=sim.tick)
 
 
 class _Progress:
@@ -467,7 +455,14 @@ def sim(
 
     scn = _load(scenario, None, None, overrides)
     stop = stop or threading.Event()
-    plan = PortPlan.from_scenario(scn.mavlink, scn.n_vehicles, host=host, gcs=gcs)
+    ports = [scn.ports(i) for i in range(scn.n_vehicles)]
+    plan = PortPlan(
+        host,
+        vehicle_ports=tuple(p.vehicle for p in ports),
+        client_ports=tuple(p.offboard for p in ports),
+        gcs_local_ports=tuple(p.gcs_local if gcs else None for p in ports),
+        gcs_port=scn.mavlink.gcs_port,
+    )
     simulator = Simulator(
         _vehicle_specs(scn),
         physics_step_s=scn.timing.physics_step_s,

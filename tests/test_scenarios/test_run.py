@@ -1,0 +1,181 @@
+"""``run()`` end to end: FMUs, autopilot, MAVLink over UDP in lockstep, mission, metrics, files."""
+
+from __future__ import annotations
+
+import json
+import threading
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from scenarios.loader import builtin, load, loads
+from scenarios.results import read_events, read_timeseries
+from scenarios.runner import run
+
+SMALL = """
+name = "small-capture"
+seed = 0
+
+[timing]
+physics_step_s = 0.01
+mission_rate_hz = 20.0
+duration_s = 150.0
+
+[arena]
+min_enu_m = [-30.0, -30.0, 0.0]
+max_enu_m = [30.0, 30.0, 30.0]
+margin_m = 1.0
+
+[vehicle_types.uav]
+max_speed_mps = 18.0
+
+[vehicle_types.target]
+m_kg = 1.2
+max_speed_mps = 16.0
+
+[[vehicles]]
+id = "uav1"
+type = "uav"
+role = "searcher"
+start_enu_m = [-14.0, -2.0, 10.0]
+
+[[vehicles]]
+id = "uav2"
+type = "uav"
+role = "searcher"
+start_enu_m = [-14.0, 2.0, 10.0]
+
+[[vehicles]]
+id = "uav3"
+type = "uav"
+role = "searcher"
+start_enu_m = [-16.0, -2.0, 12.0]
+
+[[vehicles]]
+id = "uav4"
+type = "uav"
+role = "searcher"
+start_enu_m = [-16.0, 2.0, 12.0]
+
+[[vehicles]]
+id = "target1"
+type = "target"
+role = "target"
+start_enu_m = [12.0, 0.0, 10.0]
+spot_enu_m = [0.0, 12.0, 8.0]
+
+[[obstacles]]
+center_enu_m = [0.0, -4.0, 10.0]
+radius_m = 2.0
+
+[output]
+plots = false
+"""
+
+
+def _strip_wall(summary: dict[str, Any]) -> dict[str, Any]:
+    s = dict(summary)
+    for k in ("wall_time_s", "real_time_factor"):
+        s.pop(k, None)
+    return s
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], Path]:
+    out = tmp_path_factory.mktemp("small")
+    scn = loads(SMALL, source="small.toml")
+    return run(scn, out_dir=out), out
+
+
+def test_small_scenario_captured_herded_no_collision(
+    small_run: tuple[dict[str, Any], Path],
+) -> None:
+    summary, out = small_run
+    assert summary["complete"], summary.get("error")
+    assert summary["collisions"] == 0, summary["collision_events"]
+    (t,) = summary["targets"]
+    assert len(t["members"]) == 4
+    assert t["captured_s"] is not None and t["herded_s"] is not None, t
+    assert t["final_distance_to_spot_m"] < 1.0
+    assert t["final_radius_error_m"] < 0.1
+    assert summary["success"] is True
+    on_disk = json.loads((out / "summary.json").read_text())
+    assert on_disk["success"] is True and on_disk["complete"] is True
+
+
+def test_run_folder_files_are_complete(small_run: tuple[dict[str, Any], Path]) -> None:
+    summary, out = small_run
+    ts = read_timeseries(out)
+    assert ts["names"] == ["uav1", "uav2", "uav3", "uav4", "target1"]
+    assert ts["t_s"][-1] == pytest.approx(summary["sim_time_s"], abs=0.2)
+    kinds = {e["kind"] for e in read_events(out)}
+    assert {"detected", "assigned"} <= kinds, kinds
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(out / "mavlink.tlog"))
+    types = set()
+    while (m := log.recv_match()) is not None:
+        types.add(m.get_type())
+    assert {"HEARTBEAT", "LOCAL_POSITION_NED", "SET_POSITION_TARGET_LOCAL_NED"} <= types
+    assert (out / "scenario.toml").exists()
+
+
+def test_same_seed_same_summary_different_seed_differs(tmp_path: Path) -> None:
+    scn = loads(SMALL, source="small.toml", overrides=["timing.duration_s=20"])
+    a = run(scn, out_dir=tmp_path / "a")
+    b = run(scn, out_dir=tmp_path / "b")
+    c = run(scn, out_dir=tmp_path / "c", seed=7)
+    assert _strip_wall(a) == _strip_wall(b)
+    assert _strip_wall(a)["min_distance_m"] != _strip_wall(c)["min_distance_m"]
+    assert (tmp_path / "a" / "mavlink.tlog").read_bytes() == (
+        tmp_path / "b" / "mavlink.tlog"
+    ).read_bytes()
+    assert (tmp_path / "a" / "timeseries.csv").read_bytes() != (
+        tmp_path / "c" / "timeseries.csv"
+    ).read_bytes()
+
+
+def test_stop_event_keeps_readable_results(tmp_path: Path) -> None:
+    scn = loads(SMALL, source="small.toml")
+    stop = threading.Event()
+    ticks = {"n": 0}
+
+    def progress(t_s: float, duration_s: float, captured: int, n_targets: int) -> None:
+        ticks["n"] += 1
+        if t_s > 5.0:
+            stop.set()
+
+    summary = run(scn, out_dir=tmp_path, stop=stop, progress=progress)
+    assert summary["complete"] is False and summary["stopped_by"] == "signal"
+    assert 5.0 < summary["sim_time_s"] < 7.0
+    data = json.loads((tmp_path / "summary.json").read_text())
+    assert data["complete"] is False
+    ts = read_timeseries(tmp_path)
+    assert ts["t_s"][-1] > 4.5
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(tmp_path / "mavlink.tlog"))
+    count = 0
+    while log.recv_match() is not None:
+        count += 1
+    assert count > 100
+
+
+@pytest.mark.slow
+def test_paper_scenario_seed0_acceptance(tmp_path: Path) -> None:
+    """Issue acceptance: both targets captured by four UAVs each and herded, within 1 m of their
+    spots, formation radius error under 0.05 m, zero collisions."""
+    scn = load(builtin("paper-table4"))
+    summary = run(scn, out_dir=tmp_path, plots=True)
+    assert summary["complete"], summary.get("error")
+    assert summary["collisions"] == 0, summary["collision_events"][:3]
+    assert len(summary["targets"]) == 2
+    for t in summary["targets"]:
+        assert len(t["members"]) == 4
+        assert t["captured_s"] is not None and t["herded_s"] is not None, t
+        assert t["final_distance_to_spot_m"] < 1.0
+        assert t["final_radius_error_m"] < 0.05
+    assert summary["success"]
+    for png in ("trajectories", "dist_searcher_target", "dist_searcher_searcher"):
+        assert (tmp_path / f"{png}.png").stat().st_size > 10_000
