@@ -6,6 +6,7 @@ import re
 import shutil
 import zipfile
 from pathlib import Path
+from types import SimpleNamespace
 
 import fmpy
 import numpy as np
@@ -130,7 +131,7 @@ def test_binary_with_other_guid_fails_to_instantiate(fmu: Path, tmp_path: Path) 
 def test_fmu_path_names_the_fix_when_not_built(
     monkeypatch: pytest.MonkeyPatch, tmp_path: Path
 ) -> None:
-    monkeypatch.setattr(fmus.resources, "files", lambda _name: tmp_path)
+    monkeypatch.setattr(fmus, "resources", SimpleNamespace(files=lambda _name: tmp_path))
     with pytest.raises(FileNotFoundError, match=r"pip install -e \."):
         fmus.fmu_path()
 
