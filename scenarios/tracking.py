@@ -27,6 +27,7 @@ import numpy as np
 
 from bridge.autopilot import Autopilot, total_tilt_rad
 from bridge.dynamics import TABLE_I, NumpyFleet, VehicleParams
+from bridge.fuzzy import DEFAULT_RULES, ROW_SPEED_MPS, RuleBase, memberships, surface
 from bridge.setpoints import SetpointTable
 from mission.fleet import FloatArray
 
@@ -177,8 +178,11 @@ def run_tracking(
     return result
 
 
-def plot_tracking(result: dict[str, Any], out_dir: Path) -> Path:
-    """Write ``tracking-<case>.png`` (3-D trajectories and error per axis) and return its path."""
+def plot_tracking(result: dict[str, Any], out_dir: Path, name: str | None = None) -> Path:
+    """Write the Fig. 7 style figure (3-D trajectories, error per axis); return its path.
+
+    The file is ``out_dir / name`` (default ``tracking-<case>.png``).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -195,11 +199,11 @@ def plot_tracking(result: dict[str, Any], out_dir: Path) -> Path:
     ax3.set_zlabel("Z up [m]")
     ax3.set_title(f"(a) trajectory tracking ({result['case']}, {result['physics']})")
     ax3.legend()
-    for k, name in enumerate("XYZ"):
+    for k, axis_name in enumerate("XYZ"):
         ax = fig.add_subplot(3, 2, 2 * k + 2)
         ax.plot(t, err[:, k], lw=1.0)
         ax.axhline(0.0, color="k", lw=0.5)
-        ax.set_ylabel(f"e{name} [m]")
+        ax.set_ylabel(f"e{axis_name} [m]")
         ax.grid(True, lw=0.3)
         if k == 0:
             ax.set_title(
@@ -208,8 +212,66 @@ def plot_tracking(result: dict[str, Any], out_dir: Path) -> Path:
             )
     ax.set_xlabel("time [s]")
     fig.tight_layout()
-    path = out_dir / f"tracking-{result['case']}.png"
+    path = out_dir / (name or f"tracking-{result['case']}.png")
     fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_fuzzy_surface(path: Path, rules: RuleBase = DEFAULT_RULES) -> Path:
+    """Write a PNG of the fuzzy control surface ``f(distance, closing speed)`` and its terms."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig = plt.figure(figsize=(13, 8))
+    d = np.linspace(0.0, 10.0, 121)
+    c = np.linspace(-8.0, 8.0, 121)
+    dd, cc, ff = surface(rules, d, c)
+    ax3 = fig.add_subplot(2, 2, 1, projection="3d")
+    ax3.plot_surface(dd, cc, ff, cmap="coolwarm", linewidth=0, antialiased=True)
+    ax3.set_xlabel("distance |e| [m]")
+    ax3.set_ylabel("closing speed [m/s]")
+    ax3.set_zlabel("f")
+    ax3.view_init(elev=25.0, azim=-130.0)
+    ax3.set_title("Sugeno surface f (desired tilt component), |e| <= 10 m")
+    d = np.linspace(0.0, 110.0, 221)
+    c = np.linspace(-32.0, 32.0, 257)
+    dd, cc, ff = surface(rules, d, c)
+    ax = fig.add_subplot(2, 2, 2)
+    filled = ax.contourf(
+        dd, cc, ff, levels=np.linspace(-0.5, 0.5, 11), cmap="coolwarm", extend="both"
+    )
+    ax.contour(dd, cc, ff, levels=[0.0], colors="k", linewidths=1.2)
+    ax.plot(rules.distance_m, ROW_SPEED_MPS[: rules.distance_m.size], "ko", ms=3)
+    fig.colorbar(filled, ax=ax, label="f")
+    ax.set_xlabel("distance |e| [m]")
+    ax.set_ylabel("closing speed [m/s]")
+    ax.set_title("f over the whole range; black: f = 0 (the braking curve)")
+    grid = np.linspace(-5.0, 110.0, 2000)
+    ax = fig.add_subplot(2, 2, 3)
+    slow = rules.closing_names.index("slow")
+    mu = memberships(rules, np.clip(grid, 0.0, None), np.zeros_like(grid))[:, :, slow]
+    for j, name in enumerate(rules.distance_names):
+        ax.plot(grid, mu[:, j], label=f"{name} ({rules.distance_m[j]:g} m)")
+    ax.set_xlim(0.0, 110.0)
+    ax.set_xscale("symlog", linthresh=4.0)
+    ax.set_xlabel("distance |e| [m] (symlog)")
+    ax.set_ylabel("membership")
+    ax.legend(fontsize=7)
+    ax = fig.add_subplot(2, 2, 4)
+    cgrid = np.linspace(-35.0, 35.0, 2000)
+    muc = memberships(rules, np.zeros_like(cgrid), cgrid)[:, 0, :]
+    for j, name in enumerate(rules.closing_names):
+        ax.plot(cgrid, muc[:, j], label=f"{name} ({rules.closing_mps[j]:g})")
+    ax.set_xscale("symlog", linthresh=4.0)
+    ax.set_xlabel("closing speed [m/s] (symlog; negative = opening)")
+    ax.set_ylabel("membership")
+    ax.legend(fontsize=6, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
 
@@ -223,8 +285,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--physics", choices=["fmu", "numpy"], default="numpy")
     ap.add_argument("--controller", choices=["fuzzy", "pd"], default="fuzzy")
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--surface", type=Path, default=None, help="also write the fuzzy surface PNG")
+    ap.add_argument("--name", default=None, help="figure file name in --out")
     a = ap.parse_args(argv)
-    r = run_tracking(a.case, a.duration, a.step, a.physics, a.out, a.controller)
+    if a.surface is not None:
+        print(f"surface: {plot_fuzzy_surface(a.surface)}")
+    r = run_tracking(a.case, a.duration, a.step, a.physics, None, a.controller)
+    if a.out is not None:
+        r["figure"] = str(plot_tracking(r, a.out, a.name))
     for key in (
         "max_error_m",
         "final_error_m",

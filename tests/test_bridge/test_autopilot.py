@@ -81,7 +81,7 @@ def test_diagonal_step_settles_without_overshoot_or_excess_tilt(controller: str)
 
 def test_yawed_vehicle_flies_the_same_world_trajectory(diagonal: np.ndarray) -> None:
     yawed = _fly(_start(math.pi / 2), TARGET, 20.0, yaw=math.pi / 2)
-    np.testing.assert_allclose(yawed[:, 0:6], diagonal[:, 0:6], atol=0.02)
+    np.testing.assert_allclose(yawed[:, 0:6], diagonal[:, 0:6], atol=1e-3)
     np.testing.assert_allclose(yawed[:, 8], math.pi / 2, atol=1e-9)
     assert np.degrees(total_tilt_rad(yawed).max()) <= TILT_LIMIT_DEG + 1e-6
 
