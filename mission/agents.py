@@ -40,8 +40,10 @@ from mission.formation import (
 from mission.radio import Radio
 from mission.search import (
     coverage_path,
+    nearest_arclength,
     path_arclength,
     path_point,
+    rake_offsets,
     random_waypoints,
     spread_along_path,
 )
@@ -87,9 +89,15 @@ class MissionConfig:
     capture_tolerance_m, capture_hold_s : float
         Capture criterion (each member within the tolerance of its slot for the hold time).
     search : str
-        ``"coverage"`` (default) or ``"random"``.
+        ``"coverage"`` (default: a rake of the free searchers), ``"lanes"`` (independent lanes)
+        or ``"random"`` (the paper's random patrol), see :mod:`mission.search`.
     lane_spacing_m : float or None
-        Coverage lane and layer spacing (default twice the detection radius).
+        ``lanes``: lane and layer spacing (default twice the detection radius).
+    rake_spacing_m : float or None
+        ``coverage``: distance between neighbours in the rake (default 2 d - 0.5 m = 5.5 m).
+    sweep_half_width_m : float
+        ``coverage``: half-width of the band one searcher reliably detects a fleeing target in
+        (1.5 m with the default target behaviour: measured, see the README).
     search_speed_mps : float or None
         Patrol speed (default each searcher's max speed).
     target_* : float
@@ -123,8 +131,10 @@ class MissionConfig:
     capture_hold_s: float = 3.0
     search: str = "coverage"
     lane_spacing_m: float | None = None
+    rake_spacing_m: float | None = None
+    sweep_half_width_m: float = 1.5
     search_speed_mps: float | None = None
-    target_sensing_range_m: float = 6.0
+    target_sensing_range_m: float = 5.0
     target_flee_speed_mps: float = 8.0
     target_wander_speed_mps: float = 4.0
     target_alt_min_m: float = 4.0
@@ -220,8 +230,10 @@ class Mission:
         bad = [r for r in cfg.roles if r not in (SEARCHER, TARGET)]
         if bad:
             raise ValueError(f"roles: expected 'searcher' or 'target', got {bad[0]!r}")
-        if cfg.search not in ("coverage", "random"):
-            raise ValueError(f"search: expected 'coverage' or 'random', got {cfg.search!r}")
+        if cfg.search not in ("coverage", "lanes", "random"):
+            raise ValueError(
+                f"search: expected 'coverage', 'lanes' or 'random', got {cfg.search!r}"
+            )
         if len(cfg.names) != n:
             raise ValueError(f"names: expected {n} names, got {len(cfg.names)}")
         self.cfg = cfg
@@ -266,6 +278,9 @@ class Mission:
         self._path = np.zeros((2, 3))
         self._path_s = np.zeros(2)
         self._progress: dict[int, float] = {}
+        self._rake: tuple[int, ...] = ()
+        self._rake_off: FloatArray = np.zeros(0)
+        self._rake_s = 0.0
         self._waypoint: dict[int, FloatArray] = {}
         self._twp: FloatArray = np.zeros((len(self.targets), 3))
         self._carrot: FloatArray | None = None
@@ -383,14 +398,11 @@ class Mission:
         return given
 
     def _search_box(self) -> tuple[FloatArray, FloatArray]:
-        r = self.cfg.lane_spacing_m or 2.0 * self.cfg.detection_radius_m
+        """Where targets can be: the targets' flight box (lanes start half a spacing inside)."""
         params = TargetParams(
             alt_min_m=self.cfg.target_alt_min_m, alt_max_m=self.cfg.target_alt_max_m
         )
         lo, hi = flight_box(self._lo, self._hi, params)
-        lo, hi = lo.copy(), hi.copy()
-        lo[:2] += 0.5 * r - params.margin_m
-        hi[:2] -= 0.5 * r - params.margin_m
         lo[2] = max(lo[2], self._lo[2] + self.cfg.ground_clearance_m)
         return lo, np.maximum(hi, lo)
 
@@ -398,7 +410,7 @@ class Mission:
         self._search_ready = True
         lo, hi = self._search_box()
         ids = [int(i) for i in self.searchers]
-        if self.cfg.search == "coverage":
+        if self.cfg.search == "lanes":
             spacing = self.cfg.lane_spacing_m or 2.0 * self.cfg.detection_radius_m
             self._path = coverage_path(lo, hi, spacing)
             self._path_s = path_arclength(self._path)
@@ -850,6 +862,8 @@ class Mission:
         )
         p = pos[ids]
         if cfg.search == "coverage":
+            return self._rake_setpoints(ids, dt, p, speed)
+        if cfg.search == "lanes":
             s = np.array([self._progress[i] for i in ids])
             here, _ = path_point(self._path, self._path_s, s)
             close = np.linalg.norm(p - here, axis=1) <= max(2.0, 0.15 * float(speed.max()))
@@ -867,6 +881,34 @@ class Mission:
         to = goal - p
         dist = np.linalg.norm(to, axis=1, keepdims=True)
         return goal, to / np.maximum(dist, 1e-9) * speed[:, None]
+
+    def _rake_setpoints(
+        self, ids: list[int], dt: float, p: FloatArray, speed: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        cfg = self.cfg
+        if tuple(ids) != self._rake:
+            spacing = cfg.rake_spacing_m or 2.0 * cfg.detection_radius_m - 0.5
+            hw = cfg.sweep_half_width_m
+            width = (len(ids) - 1) * spacing + 2.0 * hw
+            lo, hi = self._search_box()
+            self._path = coverage_path(lo, hi, width, 2.0 * hw)
+            self._path_s = path_arclength(self._path)
+            self._rake_s = nearest_arclength(p.mean(axis=0), self._path, self._path_s)
+            self._rake = tuple(ids)
+            # Offsets in the order of the searchers' current Y: nobody crosses the line.
+            off = rake_offsets(len(ids), spacing)
+            self._rake_off = np.empty(len(ids))
+            self._rake_off[np.argsort(p[:, 1], kind="stable")] = off
+        here, _ = path_point(self._path, self._path_s, np.array([self._rake_s]))
+        pts = here + np.outer(self._rake_off, [0.0, 1.0, 0.0])
+        v = float(speed.min())
+        go = bool(np.all(np.linalg.norm(p - pts, axis=1) <= max(2.0, 0.15 * v)))
+        if go:
+            self._rake_s += v * dt
+        centre, tan = path_point(self._path, self._path_s, np.array([self._rake_s]))
+        goal = centre + np.outer(self._rake_off, [0.0, 1.0, 0.0])
+        vel = np.repeat(tan * (v if go else 0.0), len(ids), axis=0)
+        return goal, vel
 
     def _target_setpoints(
         self, dt: float, pos: FloatArray, des_p: FloatArray, des_v: FloatArray

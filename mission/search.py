@@ -1,9 +1,20 @@
-"""Search patterns: the paper's random-waypoint patrol and a coverage sweep.
+"""Search patterns: the paper's random-waypoint patrol, independent lanes and a rake sweep.
 
 ``random`` (the paper's "UAVs move randomly"): each searcher flies to a waypoint drawn uniformly
 in the search box and draws the next one when within ``arrive_m``.
 
-``coverage`` (default): one closed sweep path through the search box, shared by all searchers.
+``coverage`` (default): the free searchers fly a line abreast (a rake) ``rake_spacing`` apart
+across the lanes of the sweep path below. A target that senses pursuers flees the sum of their
+directions, so one between two neighbours of the rake is pushed to their mid-line and passes
+within half the spacing of both: with the spacing under twice the detection radius the rake
+detects everything between its ends, whereas one searcher alone spooks a target out of its
+3 m tube (its effective half-width is about 1.9 m with the default target behaviour). The lane
+spacing is the rake's width plus that effective half-width on each side; the layers are twice
+the vertical effective half-width apart. When the set of free searchers changes, the path is
+rebuilt for the new width and the rake restarts at the path point nearest to its centroid. The
+rake advances only while every one of its searchers is within ``catch_m`` of its point.
+
+``lanes``: one closed sweep path through the search box, shared by all searchers.
 The box is cut into horizontal altitude layers ``lane_spacing_m`` apart; each layer is swept by
 lanes along X (East), ``lane_spacing_m`` apart in Y, boustrophedon, and consecutive layers run
 in opposite Y order so that layer changes are short. With the lane spacing at twice the
@@ -23,7 +34,10 @@ from mission.fleet import FloatArray, check_shape
 
 
 def coverage_path(
-    box_min_enu_m: FloatArray, box_max_enu_m: FloatArray, lane_spacing_m: float
+    box_min_enu_m: FloatArray,
+    box_max_enu_m: FloatArray,
+    lane_spacing_m: float,
+    layer_spacing_m: float | None = None,
 ) -> FloatArray:
     """Waypoints of the closed sweep cycle, shape (w, 3); the last equals the first.
 
@@ -32,18 +46,20 @@ def coverage_path(
     box_min_enu_m, box_max_enu_m : ndarray, shape (3,)
         Search box corners (ENU) [m].
     lane_spacing_m : float
-        Distance between lanes and between layers [m].
+        Distance between lanes (in Y) [m]; lanes and layers are evenly spread, at most this far
+        apart, the outermost half a spacing inside the box.
+    layer_spacing_m : float, optional
+        Distance between altitude layers [m] (default ``lane_spacing_m``).
     """
     lo = check_shape("box_min_enu_m", box_min_enu_m, (3,))
     hi = check_shape("box_max_enu_m", box_max_enu_m, (3,))
-    s = float(lane_spacing_m)
 
-    def levels(a: float, b: float) -> FloatArray:
+    def levels(a: float, b: float, s: float) -> FloatArray:
         count = max(1, int(np.ceil((b - a) / s)))
         return np.asarray(a + (np.arange(count) + 0.5) * (b - a) / count, dtype=np.float64)
 
-    ys = levels(lo[1], hi[1])
-    zs = levels(lo[2], hi[2])
+    ys = levels(lo[1], hi[1], float(lane_spacing_m))
+    zs = levels(lo[2], hi[2], float(layer_spacing_m or lane_spacing_m))
     pts: list[FloatArray] = []
     flip_x = False
     for layer, z in enumerate(zs):
@@ -127,6 +143,22 @@ def spread_along_path(
             best = np.empty(m)
             best[rows] = offsets[cols]
     return best
+
+
+def rake_offsets(count: int, spacing_m: float) -> FloatArray:
+    """Cross-track (Y) offsets of a line abreast of ``count`` searchers, centred, shape (count,)."""
+    return np.asarray((np.arange(count) - 0.5 * (count - 1)) * spacing_m, dtype=np.float64)
+
+
+def nearest_arclength(
+    point_enu: FloatArray, waypoints_enu: FloatArray, arclength_m: FloatArray, step_m: float = 1.0
+) -> float:
+    """Arc length of the path point nearest to ``point_enu`` (sampled every ``step_m``) [m]."""
+    cum = np.asarray(arclength_m, dtype=np.float64)
+    s = np.arange(0.0, cum[-1], step_m)
+    pts, _ = path_point(waypoints_enu, cum, s)
+    p = check_shape("point_enu", point_enu, (3,))
+    return float(s[int(np.argmin(np.linalg.norm(pts - p, axis=1)))])
 
 
 def random_waypoints(

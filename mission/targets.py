@@ -30,7 +30,7 @@ from mission.fleet import FloatArray, check_shape
 class TargetParams:
     """Behaviour parameters of the targets (SI units, ENU)."""
 
-    sensing_range_m: float = 6.0
+    sensing_range_m: float = 5.0
     flee_speed_mps: float = 8.0
     wander_speed_mps: float = 4.0
     max_speed_mps: float = 16.0

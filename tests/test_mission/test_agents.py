@@ -1,0 +1,287 @@
+"""The Mission end to end on a kinematic fleet (no FMU): allocation, radio loss, herding."""
+
+import numpy as np
+import pytest
+
+from mission.agents import Mission, MissionConfig
+from mission.fleet import zeros
+from mission.teams import Phase
+
+LO, HI = np.array([-10.0, -10.0, 0.0]), np.array([210.0, 210.0, 90.0])
+
+
+def make(searchers, targets, **kw):
+    n = len(searchers) + len(targets)
+    cfg = MissionConfig(
+        roles=("searcher",) * len(searchers) + ("target",) * len(targets),
+        names=tuple(f"v{i}" for i in range(n)),
+        max_speed_mps=np.array([18.0] * len(searchers) + [16.0] * len(targets)),
+        body_radius_m=np.full(n, 0.3),
+        arena_min_enu_m=LO,
+        arena_max_enu_m=HI,
+        **kw,
+    )
+    x = zeros(n)
+    x[:, 0:3] = np.array(list(searchers) + list(targets), dtype=float)
+    return cfg, x
+
+
+def step(cfg, x, sp, dt):
+    """First-order kinematics: x' = sat(v_sp + (p_sp - x), v_max)."""
+    v = sp.vel_enu + 1.0 * (sp.pos_enu - x[:, 0:3])
+    speed = np.linalg.norm(v, axis=1, keepdims=True)
+    v = v * np.minimum(1.0, cfg.max_speed_mps[:, None] / np.maximum(speed, 1e-12))
+    x[:, 0:3] += v * dt
+    x[:, 3:6] = v
+
+
+def run(mission, cfg, x, t_end, until=None, move=True, alive=None, t0=0.0):
+    dt, t, events = cfg.dt_s, t0, []
+    while t < t_end:
+        sp = mission.tick(t, x, None if alive is None else alive(t))
+        assert sp.pos_enu.shape == (x.shape[0], 3) and np.all(np.isfinite(sp.pos_enu))
+        if move:
+            step(cfg, x, sp, dt)
+        events += mission.drain_events()
+        t += dt
+        if until is not None and until(events):
+            break
+    return events, t
+
+
+def first(events, kind, **match):
+    for e in events:
+        if e["kind"] == kind and all(e.get(k) == v for k, v in match.items()):
+            return e
+    return None
+
+
+def test_allocation_picks_the_three_nearest_free_uavs():
+    target = (100.0, 100.0, 20.0)
+    searchers = [
+        (101.0, 100.0, 20.0),  # 0: detects the target at t = 0 and leads
+        (130.0, 100.0, 20.0),  # 1: 30 m
+        (100.0, 112.0, 20.0),  # 2: 12 m
+        (100.0, 100.0, 60.0),  # 3: 40 m
+        (80.0, 100.0, 20.0),  # 4: 20 m
+        (100.0, 60.0, 20.0),  # 5: 40 m + a bit
+    ]
+    cfg, x = make(searchers, [target], k2=0.0)
+    m = Mission(cfg, np.random.default_rng(0))
+    events, _ = run(m, cfg, x, 5.0, move=False)
+    team = m.teams()[0]
+    assert team.leader == 0
+    assert team.members[0] == 0 and set(team.members[1:]) == {1, 2, 4}
+    assert team.phase == Phase.PURSUING
+    det = first(events, "detected")
+    assert det is not None and det["uav"] == 0 and det["target"] == 6
+    assert {e["uav"] for e in events if e["kind"] == "bid"} == {1, 2, 3, 4, 5}
+    done = first(events, "team_complete")
+    g = np.pi * 9 + 16 + 2
+    assert done["total_cost"] == pytest.approx(1 + 30 + 12 + 20 + 4 * g)
+    # Slots follow eq. 27 with the leader on top.
+    np.testing.assert_allclose(team.slot_offsets_enu[0], [0, 0, 3.0], atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(team.slot_offsets_enu, axis=1), 3.0)
+
+
+def test_two_targets_get_disjoint_teams_when_they_compete_for_the_same_uavs():
+    t1, t2 = (60.0, 100.0, 20.0), (140.0, 100.0, 20.0)
+    searchers = [
+        (61.0, 100.0, 20.0),  # leads target 1
+        (139.0, 100.0, 20.0),  # leads target 2
+        (100.0, 100.0, 20.0),  # the middle ones are nearest to both
+        (100.0, 104.0, 20.0),
+        (100.0, 96.0, 20.0),
+        (100.0, 100.0, 24.0),
+        (30.0, 100.0, 20.0),
+        (170.0, 100.0, 20.0),
+    ]
+    cfg, x = make(searchers, [t1, t2], k2=0.0)
+    m = Mission(cfg, np.random.default_rng(0))
+    events, _ = run(m, cfg, x, 8.0, move=False)
+    a, b = m.teams()
+    assert len(a.members) == 4 and len(b.members) == 4
+    assert not set(a.members) & set(b.members)
+    assert set(a.members) | set(b.members) == set(range(8))
+    assert any(e["kind"] == "declined" for e in events)
+
+
+def test_a_target_without_enough_helpers_keeps_recruiting():
+    searchers = [(101.0, 100.0, 20.0), (120.0, 100.0, 20.0), (80.0, 100.0, 20.0)]
+    cfg, x = make(searchers, [(100.0, 100.0, 20.0)], k2=0.0)
+    m = Mission(cfg, np.random.default_rng(0))
+    events, _ = run(m, cfg, x, 4.0, move=False)
+    team = m.teams()[0]
+    assert team.phase == Phase.RECRUITING and len(team.members) == 3
+    assert sum(e["kind"] == "broadcast" for e in events) >= 3
+
+
+class DropFirst:
+    """Wrap a radio's send and drop the first message of one type (from one sender)."""
+
+    def __init__(self, radio, kind, sender=None):
+        self.radio, self.kind, self.sender, self.dropped = radio, kind, sender, 0
+        self._send = radio.send
+        radio.send = self.send
+
+    def send(self, t_s, sender, receivers, payload):
+        mine = self.sender is None or sender == self.sender
+        mine = mine and payload.get("ok", True)  # a status: the first "at my slot"
+        if payload.get("type") == self.kind and mine and self.dropped == 0:
+            self.dropped += 1
+            return
+        self._send(t_s, sender, receivers, payload)
+
+
+@pytest.mark.parametrize("kind", ["info", "offer", "accept", "status"])
+def test_a_lost_message_delays_allocation_but_does_not_break_it(kind):
+    target = (100.0, 100.0, 20.0)
+    searchers = [(101.0, 100.0, 20.0), (130.0, 100.0, 20.0), (100.0, 112.0, 20.0),
+                 (80.0, 100.0, 20.0), (100.0, 100.0, 60.0)]  # fmt: skip
+    times, teams = [], []
+    for drop in (False, True):
+        cfg, x = make(searchers, [target], k2=0.0)
+        m = Mission(cfg, np.random.default_rng(0))
+        if drop:
+            DropFirst(m.radio, kind, sender=1 if kind in ("accept", "status") else None)
+        # "status" losses matter for the capture, the others for the allocation.
+        goal = "captured" if kind == "status" else "team_complete"
+        events, _ = run(m, cfg, x, 20.0, move=kind == "status",
+                        until=lambda ev, goal=goal: first(ev, goal))  # fmt: skip
+        done = first(events, goal)
+        assert done is not None
+        times.append(done["t_s"])
+        teams.append(set(m.teams()[0].members))
+    assert times[1] > times[0]
+    assert teams[0] == teams[1] == {0, 1, 2, 3}
+
+
+def test_a_lost_bid_leaves_that_uav_out_and_the_next_cheapest_joins():
+    target = (100.0, 100.0, 20.0)
+    searchers = [(101.0, 100.0, 20.0), (130.0, 100.0, 20.0), (100.0, 112.0, 20.0),
+                 (80.0, 100.0, 20.0), (100.0, 100.0, 60.0)]  # fmt: skip
+    cfg, x = make(searchers, [target], k2=0.0)
+    m = Mission(cfg, np.random.default_rng(0))
+    DropFirst(m.radio, "bid", sender=1)
+    events, _ = run(m, cfg, x, 10.0, move=False, until=lambda ev: first(ev, "team_complete"))
+    assert first(events, "team_complete") is not None
+    assert set(m.teams()[0].members) == {0, 2, 3, 4}
+
+
+def test_random_radio_loss_still_completes_the_team():
+    target = (100.0, 100.0, 20.0)
+    searchers = [(101.0, 100.0, 20.0), (130.0, 100.0, 20.0), (100.0, 112.0, 20.0),
+                 (80.0, 100.0, 20.0), (100.0, 100.0, 60.0)]  # fmt: skip
+    cfg, x = make(searchers, [target], k2=0.0, radio_loss=0.5, radio_latency_s=0.1)
+    m = Mission(cfg, np.random.default_rng(3))
+    events, _ = run(m, cfg, x, 30.0, move=False, until=lambda ev: first(ev, "team_complete"))
+    assert first(events, "team_complete") is not None
+    assert m.radio.dropped > 0
+
+
+def test_herding_captures_a_fleeing_target_and_parks_it_at_its_spot():
+    target = (60.0, 50.0, 20.0)
+    searchers = [(61.0, 51.0, 21.0), (40.0, 50.0, 30.0), (70.0, 30.0, 10.0), (80.0, 70.0, 25.0)]
+    spot = np.array([[20.0, 15.0, 8.0]])
+    cfg, x = make(searchers, [target], spots_enu_m=spot)
+    m = Mission(cfg, np.random.default_rng(1))
+    positions = []
+
+    def until(ev):
+        positions.append(x[4, 0:3].copy())
+        return first(ev, "parked") is not None
+
+    events, t = run(m, cfg, x, 200.0, until=until)
+    cap, park = first(events, "captured"), first(events, "parked")
+    assert cap is not None and park is not None, [e["kind"] for e in events]
+    assert np.linalg.norm(x[4, 0:3] - spot[0]) < 1.0
+    # The target fled (it is not a cooperating target): it moved away from its first pursuer.
+    assert np.linalg.norm(positions[40] - positions[0]) > 1.0
+    # Members on the sphere of radius rho* about the target after parking.
+    d = np.linalg.norm(x[:4, 0:3] - x[4, 0:3], axis=1)
+    np.testing.assert_allclose(d, 3.0, atol=0.35)
+    # And the formation keeps holding it there.
+    run(m, cfg, x, t + 10.0, t0=t)
+    assert np.linalg.norm(x[4, 0:3] - spot[0]) < 1.0
+    assert m.teams()[0].phase == Phase.PARKED
+
+
+def test_a_silent_member_is_replaced_by_the_spare():
+    target = (100.0, 100.0, 20.0)
+    searchers = [(101.0, 100.0, 20.0), (110.0, 100.0, 20.0), (100.0, 110.0, 20.0),
+                 (90.0, 100.0, 20.0), (100.0, 100.0, 60.0)]  # fmt: skip
+    cfg, x = make(searchers, [target], k2=0.0)
+    m = Mission(cfg, np.random.default_rng(0))
+
+    def alive(t):
+        a = np.ones(6, dtype=bool)
+        a[2] = t < 6.0
+        return a
+
+    events, _ = run(m, cfg, x, 20.0, alive=alive)
+    lost = first(events, "lost_member", uav=2)
+    assert lost is not None
+    team = m.teams()[0]
+    assert 2 not in team.members and 4 in team.members and len(team.members) == 4
+    assert first(events, "assigned", uav=4)["t_s"] > lost["t_s"]
+
+
+def test_a_silent_leader_hands_over_to_a_member():
+    target = (100.0, 100.0, 20.0)
+    searchers = [(101.0, 100.0, 20.0), (110.0, 100.0, 20.0), (100.0, 110.0, 20.0),
+                 (90.0, 100.0, 20.0), (100.0, 100.0, 60.0)]  # fmt: skip
+    cfg, x = make(searchers, [target], k2=0.0)
+    m = Mission(cfg, np.random.default_rng(0))
+
+    def alive(t):
+        a = np.ones(6, dtype=bool)
+        a[0] = t < 6.0
+        return a
+
+    events, _ = run(m, cfg, x, 25.0, alive=alive)
+    new = first(events, "reassigned")
+    assert new is not None and new["uav"] in (1, 2, 3)
+    team = m.teams()[0]
+    assert team.leader == new["uav"] and team.members[0] == new["uav"]
+    assert 0 not in team.members and 4 in team.members and len(team.members) == 4
+
+
+def test_avoid_callable_receives_and_replaces_desired_setpoints():
+    calls = []
+
+    def avoid(pos, vel, dp, dv):
+        calls.append((pos.shape, dp.shape))
+        return dp + 1.0, dv * 0.0
+
+    cfg, x = make([(0.0, 0.0, 10.0)], [(100.0, 100.0, 20.0)])
+    m = Mission(cfg, np.random.default_rng(0), avoid=avoid)
+    sp = m.tick(0.0, x)
+    assert calls == [((2, 3), (2, 3))]
+    assert np.all(sp.vel_enu == 0.0) and np.all(sp.yaw_rad == 0.0)
+
+
+TABLE_IV_SEARCHERS = [
+    (73.31, 144.65, 78.39), (155.60, 181.24, 2.00), (0.14, 106.04, 37.38), (39.12, 183.61, 81.83),
+    (69.14, 155.68, 59.72), (94.98, 144.27, 25.54), (11.85, 162.94, 68.06), (68.59, 94.64, 67.79),
+]  # fmt: skip
+TABLE_IV_TARGETS = [(29.31, 144.83, 9.94), (191.43, 147.49, 33.53)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("search", ["coverage", "random"])
+def test_table_iv_captures_and_parks_both_targets(search):
+    cfg, x = make(TABLE_IV_SEARCHERS, TABLE_IV_TARGETS, search=search)
+    m = Mission(cfg, np.random.default_rng(0 if search == "coverage" else 5))
+
+    def until(ev):
+        return sum(e["kind"] == "parked" for e in ev) == 2
+
+    events, _ = run(m, cfg, x, 1200.0, until=until)
+    parked = [e for e in events if e["kind"] == "parked"]
+    assert len(parked) == 2, [(e["t_s"], e["kind"]) for e in events if e["kind"] != "bid"]
+    teams = m.teams()
+    assert not set(teams[0].members) & set(teams[1].members)
+    for team in teams:
+        assert np.linalg.norm(x[team.target, 0:3] - team.spot_enu) < 1.0
+    a, b = (team.spot_enu for team in teams)
+    assert np.linalg.norm(a - b) >= 2 * 3.0 + 2.0

@@ -1,0 +1,74 @@
+"""The targets' behaviour: wander inside the arena, flee pursuers."""
+
+import numpy as np
+
+from mission.targets import TargetParams, draw_waypoints, flee_velocity, target_velocity
+
+LO, HI = np.array([-10.0, -10.0, 0.0]), np.array([210.0, 210.0, 90.0])
+
+
+def wander(params, steps, seed=0, dt=0.05):
+    pursuers = np.zeros((0, 3))
+    rng = np.random.default_rng(seed)
+    p = np.array([[100.0, 100.0, 20.0], [0.0, 0.0, 5.0], [205.0, 5.0, 38.0]])
+    wp = draw_waypoints(3, LO, HI, params, rng)
+    trace, speeds = [p.copy()], []
+    for _ in range(steps):
+        arrived = np.linalg.norm(wp - p, axis=1) <= params.arrive_m
+        if arrived.any():
+            wp[arrived] = draw_waypoints(int(arrived.sum()), LO, HI, params, rng)
+        v, _ = target_velocity(p, wp, pursuers, LO, HI, params)
+        speeds.append(np.linalg.norm(v, axis=1))
+        p = p + v * dt
+        trace.append(p.copy())
+    return np.array(trace), np.array(speeds)
+
+
+def test_unpursued_target_stays_in_arena_and_under_its_speed_limit():
+    params = TargetParams(wander_speed_mps=6.0, max_speed_mps=16.0)
+    trace, speeds = wander(params, 3000)
+    assert speeds.max() <= 6.0 + 1e-9
+    assert np.all(trace >= LO) and np.all(trace <= HI)
+    assert trace[-1000:, :, 2].min() >= params.alt_min_m - 1e-6
+    # It really wanders: each target covered a good part of the arena.
+    assert np.all(np.ptp(trace[:, :, 0], axis=0) > 50.0)
+
+
+def test_wander_speed_is_capped_by_max_speed():
+    params = TargetParams(wander_speed_mps=30.0, max_speed_mps=16.0)
+    _, speeds = wander(params, 200)
+    assert speeds.max() <= 16.0 + 1e-9
+
+
+def test_pursued_target_moves_away_from_its_pursuers():
+    target = np.array([[50.0, 50.0, 20.0]])
+    pursuers = np.array([[48.0, 50.0, 20.0], [50.0, 47.0, 20.0]])
+    v, sensed = flee_velocity(target, pursuers, 5.0, 8.0)
+    assert sensed[0]
+    assert np.all((target - pursuers) @ v[0] > 0.0)
+    assert np.linalg.norm(v) <= 8.0 + 1e-9
+    # Closer pursuers push harder; pursuers beyond the sensing range are ignored.
+    far = flee_velocity(target, np.array([[44.0, 50.0, 20.0]]), 5.0, 8.0)
+    assert not far[1][0] and np.all(far[0] == 0.0)
+    v_near, _ = flee_velocity(target, np.array([[47.0, 50.0, 20.0]]), 5.0, 8.0)
+    v_mid, _ = flee_velocity(target, np.array([[46.0, 50.0, 20.0]]), 5.0, 8.0)
+    assert np.linalg.norm(v_near) > np.linalg.norm(v_mid) > 0.0
+
+
+def test_fleeing_target_keeps_out_of_walls_and_ground():
+    params = TargetParams()
+    pursuer = np.array([[5.0, 100.0, 8.0]])  # above and west of a target at the floor
+    trace = []
+    p = np.array([[3.0, 100.0, 5.0]])
+    for _ in range(400):
+        pursuer[0, 0] = p[0, 0] + 2.0
+        pursuer[0, 2] = p[0, 2] + 2.0
+        v, sensed = target_velocity(p, p.copy(), pursuer, LO, HI, params)
+        assert sensed[0]
+        p = p + v * 0.05
+        trace.append(p[0].copy())
+    trace = np.array(trace)
+    step = params.flee_speed_mps * 0.05  # the bound is enforced on the velocity: one step over
+    assert trace[:, 0].min() >= LO[0] + params.margin_m - step
+    assert trace[:, 2].min() >= params.alt_min_m - step
+    assert trace[-1, 0] < 0.0  # it did flee west, up to the wall
