@@ -116,9 +116,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
             animation=args.animation,
         )
     if not args.quiet:
-        from scenarios.report import print_comparison
+        if summary.get("kind") == "tracking":
+            keys = ("case", "max_error_after_settle_m", "rms_error_after_settle_m", "figure")
+            for k in keys:
+                print(f"{k}: {summary.get(k)}")
+        else:
+            from scenarios.report import print_comparison
 
-        print_comparison(summary)
+            print_comparison(summary)
         print(f"results in {out}")
     if not summary.get("complete", False):
         return sig.exit_code(EXIT_FAILED)

@@ -179,3 +179,13 @@ def test_paper_scenario_seed0_acceptance(tmp_path: Path) -> None:
     assert summary["success"]
     for png in ("trajectories", "dist_searcher_target", "dist_searcher_searcher"):
         assert (tmp_path / f"{png}.png").stat().st_size > 10_000
+
+
+def test_tracking_scenario_through_run(tmp_path: Path) -> None:
+    """``encircle run paper-tracking``: experiment III-A, its Fig. 7 and a summary."""
+    summary = run(builtin("paper-tracking"), out_dir=tmp_path, duration_s=25.0, physics="numpy")
+    assert summary["kind"] == "tracking" and summary["case"] == "helix"
+    assert summary["max_error_after_settle_m"] < 0.1
+    assert summary["success"] is True
+    assert (tmp_path / "tracking-helix.png").stat().st_size > 10_000
+    assert json.loads((tmp_path / "summary.json").read_text())["success"] is True
