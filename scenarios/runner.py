@@ -47,13 +47,18 @@ def _load(
     duration_s: float | None,
     overrides: Sequence[str],
 ) -> Scenario:
+    base = scenario if isinstance(scenario, Scenario) else load(scenario)
     extra = list(overrides)
     if seed is not None:
         extra.append(f"seed={int(seed)}")
     if duration_s is not None:
         extra.append(f"timing.duration_s={float(duration_s)!r}")
+        if base.tracking is not None:
+            extra.append(f"tracking.duration_s={float(duration_s)!r}")
+    if not extra:
+        return base
     if isinstance(scenario, Scenario):
-        return with_overrides(scenario, extra) if extra else scenario
+        return with_overrides(scenario, extra)
     return load(scenario, overrides=extra)
 
 
