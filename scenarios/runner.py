@@ -276,6 +276,7 @@ def run(
     metrics = None
     mission = None
     t_now = 0.0
+    t0 = 0.0
     try:
         from bridge.simulator import Simulator
         from mission.link import FleetLink
@@ -358,7 +359,7 @@ def run(
         summary["complete"] = False
         summary["stopped_by"] = "error"
         summary["error"] = f"{type(exc).__name__}: {exc}"
-        writer.events([{"t_s": t_now, "kind": "error", "error": summary["error"]}])
+        writer.events([{"t_s": t_now - t0, "kind": "error", "error": summary["error"]}])
         if isinstance(exc, ScenarioError):
             raise
         from bridge.cosim import FmuError
@@ -368,7 +369,9 @@ def run(
     finally:
         bar.close()
         wall = time.perf_counter() - wall0
-        summary["sim_time_s"] = round(t_now, 6) if parts.sim is None else round(parts.sim.time_s, 6)
+        # mission time: from the end of the start-up (connect, offboard) to the last tick
+        summary["sim_time_s"] = round(t_now - t0, 6)
+        summary["startup_s"] = round(t0, 6)
         summary["wall_time_s"] = wall
         summary["real_time_factor"] = summary["sim_time_s"] / wall if wall > 0 else 0.0
         if metrics is not None:

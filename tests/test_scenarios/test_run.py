@@ -13,65 +13,8 @@ from scenarios.loader import builtin, load, loads
 from scenarios.results import read_events, read_timeseries
 from scenarios.runner import run
 
-SMALL = """
-name = "small-capture"
-seed = 0
-
-[timing]
-physics_step_s = 0.01
-mission_rate_hz = 20.0
-duration_s = 150.0
-
-[arena]
-min_enu_m = [-30.0, -30.0, 0.0]
-max_enu_m = [30.0, 30.0, 30.0]
-margin_m = 1.0
-
-[vehicle_types.uav]
-max_speed_mps = 18.0
-
-[vehicle_types.target]
-m_kg = 1.2
-max_speed_mps = 16.0
-
-[[vehicles]]
-id = "uav1"
-type = "uav"
-role = "searcher"
-start_enu_m = [-14.0, -2.0, 10.0]
-
-[[vehicles]]
-id = "uav2"
-type = "uav"
-role = "searcher"
-start_enu_m = [-14.0, 2.0, 10.0]
-
-[[vehicles]]
-id = "uav3"
-type = "uav"
-role = "searcher"
-start_enu_m = [-16.0, -2.0, 12.0]
-
-[[vehicles]]
-id = "uav4"
-type = "uav"
-role = "searcher"
-start_enu_m = [-16.0, 2.0, 12.0]
-
-[[vehicles]]
-id = "target1"
-type = "target"
-role = "target"
-start_enu_m = [12.0, 0.0, 10.0]
-spot_enu_m = [0.0, 12.0, 8.0]
-
-[[obstacles]]
-center_enu_m = [0.0, -4.0, 10.0]
-radius_m = 2.0
-
-[output]
-plots = false
-"""
+DATA = Path(__file__).parent / "data"
+SMALL = (DATA / "small-capture.toml").read_text(encoding="utf-8")
 
 
 def _strip_wall(summary: dict[str, Any]) -> dict[str, Any]:
