@@ -32,8 +32,19 @@ vehicle's centre), rho0 = 1.2 m fixed, k_rep = 30, n = 2, unsaturated distance f
   target) the vehicle takes the whole constraint, n_hat . (v_i - v_o) <= W. Two cooperating
   vehicles split it reciprocally, n_hat . v_i <= n_hat . (v_i + v_j)/2 + W/2, which holds the pair
   to W when both obey and leaves a formation flying in parallel unconstrained. Inside the
-  clearance (rho < 0) W = rho / tau: a separating speed. The constraints are enforced by a few
-  Jacobi projection passes, which remove only the closing component: the vehicle slides around.
+  clearance (rho < 0) W = rho / tau: a separating speed. The ground plane (``ground_z_m``) and,
+  if given, the walls of the arena box (``bounds_enu_m``) are braking constraints too (no APF
+  term): the speed toward them falls to 0 at the boundary, so no command leaves the box.
+- The constraints are enforced by cyclic (Kaczmarz) projections: each vehicle's constraints one
+  after the other, a few passes. Each projection removes only the closing component (the vehicle
+  slides around) and never over-corrects: a Jacobi step that adds the corrections of several
+  parallel constraints (three team mates on the same side) pushes the command past the
+  reciprocal bound, and because that bound contains half the measured own velocity the
+  overshoot grows tick after tick (a vehicle runs away at top speed).
+- The summed repulsion of a vehicle is saturated at ``repulsion_speed_fraction`` x its top speed,
+  so the APF deviates the command but cannot replace it: eq. 31 grows as 1/rho^2 and reaches
+  thousands of m/s near an obstacle, and the speed clip would then keep only its direction.
+  Safety does not rest on the APF magnitude; the braking constraints carry it.
 - The distance factor is capped at ``distance_factor_cap_m`` so that a goal 100 m away does not
   make the repulsion 10^4 times stronger than next to the goal.
 """
@@ -85,9 +96,22 @@ class AvoidanceParams:
     distance_factor_cap_m : float or None
         Saturation of the distance factor ("safe") [m].
     projection_passes : int
-        Jacobi passes over the braking constraints.
+        Cyclic projection passes over the braking constraints.
     lead_time_s : float or None
         Position setpoint lead along the command [s]; None: the mission period.
+    repulsion_speed_fraction : float or None
+        Saturation of a vehicle's summed repulsion, as a fraction of its top speed ("safe");
+        None: unbounded.
+    repulsion_attraction_ratio : float or None
+        Further saturation of the summed repulsion at this multiple of the goal-seeking command
+        ``|desired_vel + F_att|`` ("safe"): the APF bends the path but does not drive a vehicle
+        away faster than it wants to go; None: no such limit.
+    sidestep_gain : float
+        Sideways velocity added per m/s of closing speed a braking constraint removes, to the
+        right of the obstacle (horizontal; "safe") [-]. 0: pure projection.
+    ground_z_m : float or None
+        Height of the ground plane, a braking constraint at body radius + margin ("safe") [m];
+        None: no ground constraint.
     """
 
     k_att: float = 1.0
@@ -103,6 +127,10 @@ class AvoidanceParams:
     distance_factor_cap_m: float | None = 5.0
     projection_passes: int = 6
     lead_time_s: float | None = None
+    repulsion_speed_fraction: float | None = 0.5
+    repulsion_attraction_ratio: float | None = 1.0
+    sidestep_gain: float = 0.5
+    ground_z_m: float | None = 0.0
 
     def __post_init__(self) -> None:
         if self.mode not in ("paper", "safe"):
@@ -113,6 +141,8 @@ class AvoidanceParams:
             raise ValueError("rho0_m and n must be positive, k_att and k_rep non-negative")
         if not 0.0 < self.brake_fraction <= 1.0:
             raise ValueError("brake_fraction: expected a value in (0, 1]")
+        if self.repulsion_speed_fraction is not None and self.repulsion_speed_fraction < 0:
+            raise ValueError("repulsion_speed_fraction: expected a non-negative value or None")
 
 
 def stopping_distance(
@@ -153,6 +183,10 @@ class Avoidance:
     cooperative : ndarray of bool, shape (n,), optional
         Vehicles that brake for each other (the UAVs). Others (targets) are treated as moving
         obstacles that do not yield. Default: all cooperative.
+    bounds_enu_m : (ndarray, ndarray), each shape (3,), optional
+        Lower and upper corner of the box the vehicle centres must stay in (ENU) [m], e.g. the
+        arena minus its margin. Its four walls and its ceiling are braking constraints in "safe"
+        mode (the floor is ``params.ground_z_m``); a vehicle outside is led back in.
     """
 
     def __init__(
@@ -163,6 +197,7 @@ class Avoidance:
         body_radius_m: FloatArray,
         dt_s: float,
         cooperative: NDArray[np.bool_] | None = None,
+        bounds_enu_m: tuple[FloatArray, FloatArray] | None = None,
     ) -> None:
         self.world = world
         self.params = params
@@ -207,6 +242,32 @@ class Avoidance:
             rmax = float(self.body_radius_m.max(initial=0.0))
             self.pair_reach_m = 2.0 * rmax + self.margin_m + params.rho0_m + worst
             self._worst_pair_m = worst
+        # Planar braking constraints: inward unit normal (m, 3) and offset along it (m,); a
+        # vehicle's clearance to plane k is normal_k . pos - offset_k - plane_pad_k.
+        normals: list[list[float]] = []
+        offsets: list[float] = []
+        pads: list[float] = []
+        if self.safe and params.ground_z_m is not None:
+            normals.append([0.0, 0.0, 1.0])
+            offsets.append(float(params.ground_z_m))
+            pads.append(1.0)  # times (body radius + margin): the ground is a surface
+        if self.safe and bounds_enu_m is not None:
+            lo = check_shape("bounds_enu_m[0]", bounds_enu_m[0], (3,))
+            hi = check_shape("bounds_enu_m[1]", bounds_enu_m[1], (3,))
+            if np.any(hi <= lo):
+                raise ValueError("bounds_enu_m: expected lower < upper on every axis")
+            for axis in range(3):
+                e = np.eye(3)[axis]
+                if axis < 2:  # the floor is the ground plane
+                    normals.append(list(e))
+                    offsets.append(float(lo[axis]))
+                    pads.append(0.0)  # the box bounds vehicle centres
+                normals.append(list(-e))
+                offsets.append(float(-hi[axis]))
+                pads.append(0.0)
+        self._plane_normal = np.array(normals, dtype=np.float64).reshape(-1, 3)
+        self._plane_offset = np.array(offsets, dtype=np.float64)
+        self._plane_pad = np.array(pads, dtype=np.float64)
         self.last_active = np.zeros(self.n, dtype=bool)
 
     def __call__(
@@ -239,17 +300,10 @@ class Avoidance:
         v_des = check_shape("desired_vel", desired_vel, (n, 3))
         prm = self.params
         self.world.update(p)
-        rows = self._obstacle_rows(p, v)
-        veh, q, vq, signed, offset, decel, shared = rows
+        veh, other, away, dist, clearance, vq, offset, decel, shared, apf = self._obstacle_rows(
+            p, v
+        )
 
-        # Clearance, direction away from the obstacle, relative closing speed.
-        r = p[veh] - q
-        dist = np.linalg.norm(r, axis=1)
-        away = np.zeros_like(r)
-        nz = dist > 0.0
-        away[nz] = r[nz] / dist[nz, None] * np.sign(signed[nz, None])
-        away[~nz, 2] = 1.0
-        clearance = signed * dist - offset
         closing = -np.einsum("ij,ij->i", away, v[veh] - vq)
         if self.safe:
             rho0 = prm.rho0_m + stopping_distance(closing, decel, self.tau_s)
@@ -257,35 +311,65 @@ class Avoidance:
         else:
             rho0 = np.full(veh.shape, prm.rho0_m)
             cap = None
-        influenced = clearance <= rho0
+        influenced = apf & (clearance <= rho0)
 
-        q_apf = (
-            p[veh] - away * dist[:, None]
-        )  # q itself, or mirrored for a centre inside a building
+        # The APF rows (buildings, vehicles): q itself, or mirrored for a centre inside a building.
+        a = np.flatnonzero(apf)
+        q_apf = p[veh[a]] - away[a] * dist[a, None]
         f_rep = repulsive_force(
-            p[veh], q_apf, goal[veh], prm.k_rep, rho0, prm.n, offset, prm.dims, cap
+            p[veh[a]], q_apf, goal[veh[a]], prm.k_rep, rho0[a], prm.n, offset[a], prm.dims, cap
         )
         force = np.zeros((n, 3))
-        np.add.at(force, veh, f_rep)
-        v_cmd = v_des + prm.k_att * (goal - p) + force
+        np.add.at(force, veh[a], f_rep)
+        v_goal = v_des + prm.k_att * (goal - p)
+        if self.safe:
+            limit = np.full(n, np.inf)
+            if prm.repulsion_speed_fraction is not None:
+                limit = prm.repulsion_speed_fraction * self.max_speed_mps
+            if prm.repulsion_attraction_ratio is not None:
+                limit = np.minimum(
+                    limit, prm.repulsion_attraction_ratio * np.linalg.norm(v_goal, axis=1)
+                )
+            force = _clip_speed(force, limit)
+        v_cmd = v_goal + force
         v_cmd = _clip_speed(v_cmd, self.max_speed_mps)
 
         binding = np.zeros(veh.shape, dtype=bool)
         if self.safe and veh.size:
             w_allow = allowed_closing_speed(clearance, decel, self.tau_s)
             toward = -away
+            # Non-cooperating obstacle: its measured velocity. Cooperating pair: the pair's mean
+            # command before the constraints (the same for both, so the pair closes at most at
+            # W when both obey; independent of the measured velocities, so no feedback through
+            # the autopilot's lag).
             base = np.einsum("ij,ij->i", toward, vq)
-            own = np.einsum("ij,ij->i", toward, v[veh])
-            bound = np.where(shared, 0.5 * (own + base) + 0.5 * w_allow, base + w_allow)
-            for _ in range(prm.projection_passes):
-                excess = np.einsum("ij,ij->i", toward, v_cmd[veh]) - bound
-                over = excess > 1e-9
-                if not over.any():
+            mean = 0.5 * np.einsum("ij,ij->i", toward, v_cmd[veh] + v_cmd[other])
+            bound = np.where(shared, mean + 0.5 * w_allow, base + w_allow)
+            # A constraint whose bound is above the vehicle's top speed cannot bind.
+            live = np.flatnonzero(bound < self.max_speed_mps[veh])
+            groups = _rank_groups(veh[live])
+            # Side step: to the right of the obstacle direction (horizontal), buildings and
+            # vehicles only. Both vehicles of a blocked pair step to their right: they turn
+            # around each other the same way, and a symmetric jam becomes a roundabout.
+            side = np.zeros_like(toward)
+            side[:, 0], side[:, 1] = toward[:, 1], -toward[:, 0]
+            side *= (prm.sidestep_gain * apf)[:, None]
+            for k in range(prm.projection_passes):
+                moved = False
+                last = k == prm.projection_passes - 1
+                for g in groups:
+                    rows = live[g]
+                    who = veh[rows]
+                    excess = np.einsum("ij,ij->i", toward[rows], v_cmd[who]) - bound[rows]
+                    over = excess > 1e-9
+                    if over.any():
+                        moved = True
+                        r_o = rows[over]
+                        binding[r_o] = True
+                        step = away[r_o] if last else away[r_o] + side[r_o]
+                        v_cmd[who[over]] += step * excess[over, None]
+                if not moved:
                     break
-                binding |= over
-                corr = np.zeros((n, 3))
-                np.add.at(corr, veh[over], away[over] * excess[over, None])
-                v_cmd = v_cmd + corr
             v_cmd = _clip_speed(v_cmd, self.max_speed_mps)
 
         active = np.zeros(n, dtype=bool)
@@ -298,11 +382,25 @@ class Avoidance:
     def _obstacle_rows(
         self, p: FloatArray, v: FloatArray
     ) -> tuple[
-        np.ndarray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, NDArray[np.bool_]
+        np.ndarray,
+        np.ndarray,
+        FloatArray,
+        FloatArray,
+        FloatArray,
+        FloatArray,
+        FloatArray,
+        FloatArray,
+        NDArray[np.bool_],
+        NDArray[np.bool_],
     ]:
-        """One row per (vehicle, obstacle) in reach: vehicle index, obstacle point and velocity,
-        sign of the centre distance (-1 inside a building), offset (radii + margin), planning
-        deceleration, reciprocal flag."""
+        """One row per (vehicle, obstacle) in reach.
+
+        Returns the vehicle index (k,), the other vehicle's index (k,) (the vehicle itself for
+        buildings, the ground and the walls), the unit normal away from the obstacle (k, 3), the
+        centre distance (k,), the clearance (k,), the obstacle velocity (k, 3), the offset
+        (radii + margin) (k,), the planning deceleration (k,), the reciprocal flag (k,) and the
+        APF flag (k,) (False for the ground and the walls: braking constraints only).
+        """
         # A vehicle faster than its rated top speed widens the reach (quantised to 10 m so that
         # the broad phase keeps a few cached managers).
         speed = np.linalg.norm(v, axis=1)
@@ -324,6 +422,7 @@ class Avoidance:
         src = np.concatenate([i, j])
         dst = np.concatenate([j, i])
         veh = np.concatenate([vb, src]).astype(np.intp)
+        other = np.concatenate([vb, dst]).astype(np.intp)
         q = np.concatenate([qb, p[dst]])
         vq = np.concatenate([np.zeros_like(qb), v[dst]])
         pair_offset = self.body_radius_m[src] + self.body_radius_m[dst] + self.margin_m
@@ -332,9 +431,50 @@ class Avoidance:
         offset = np.concatenate([self.offset_building[vb], pair_offset])
         shared_pair = self.cooperative[src] & self.cooperative[dst]
         shared = np.concatenate([np.zeros(vb.shape, dtype=bool), shared_pair])
-        decel = np.where(shared, 2.0 * self.decel_mps2, self.decel_mps2)
         signed = np.concatenate([np.where(db < 0.0, -1.0, 1.0), np.ones(src.shape)])
-        return veh, q, vq, signed, offset, decel, shared
+        r = p[veh] - q
+        dist = np.linalg.norm(r, axis=1)
+        away = np.zeros_like(r)
+        nz = dist > 0.0
+        away[nz] = r[nz] / dist[nz, None] * signed[nz, None]
+        away[~nz, 2] = 1.0
+        clearance = signed * dist - offset
+        apf = np.ones(veh.shape, dtype=bool)
+        m = self._plane_normal.shape[0]
+        if m:
+            pv = np.repeat(np.arange(self.n, dtype=np.intp), m)
+            normal = np.tile(self._plane_normal, (self.n, 1))
+            pad = np.tile(self._plane_pad, self.n) * self.offset_building[pv]
+            height = np.einsum("ij,ij->i", normal, p[pv]) - np.tile(self._plane_offset, self.n)
+            veh = np.concatenate([veh, pv])
+            other = np.concatenate([other, pv])
+            away = np.concatenate([away, normal])
+            dist = np.concatenate([dist, np.abs(height)])
+            clearance = np.concatenate([clearance, height - pad])
+            vq = np.concatenate([vq, np.zeros((pv.size, 3))])
+            offset = np.concatenate([offset, pad])
+            shared = np.concatenate([shared, np.zeros(pv.size, dtype=bool)])
+            apf = np.concatenate([apf, np.zeros(pv.size, dtype=bool)])
+        decel = np.where(shared, 2.0 * self.decel_mps2, self.decel_mps2)
+        return veh, other, away, dist, clearance, vq, offset, decel, shared, apf
+
+
+def _rank_groups(veh: np.ndarray) -> list[np.ndarray]:
+    """Split row indices into groups in which every vehicle appears at most once.
+
+    Group r holds each vehicle's r-th row (in the order given), so the rows of one group can be
+    projected at the same time and the groups one after the other (per vehicle: sequentially).
+    """
+    if veh.size == 0:
+        return []
+    order = np.argsort(veh, kind="stable")
+    sorted_veh = veh[order]
+    first = np.searchsorted(sorted_veh, sorted_veh, side="left")
+    rank = np.empty(veh.size, dtype=np.intp)
+    rank[order] = np.arange(veh.size) - first
+    by_rank = np.argsort(rank, kind="stable")
+    cuts = np.searchsorted(rank[by_rank], np.arange(1, int(rank.max()) + 1))
+    return [g for g in np.split(by_rank, cuts) if g.size]
 
 
 def _clip_speed(v: FloatArray, vmax: FloatArray) -> FloatArray:

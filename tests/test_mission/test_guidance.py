@@ -140,3 +140,123 @@ def test_braking_formulas_are_inverse() -> None:
     w = allowed_closing_speed(c, 4.0, 0.35)
     np.testing.assert_allclose(stopping_distance(w, 4.0, 0.35), c, atol=1e-12)
     assert allowed_closing_speed(np.array([-0.1]), 4.0, 0.35)[0] < 0.0
+
+
+def fly_lagged(
+    avoid: Avoidance,
+    pos: np.ndarray,
+    goal: np.ndarray,
+    seconds: float,
+    lag_s: float = 0.35,
+) -> tuple[np.ndarray, float]:
+    """Point masses tracking velocity with a first-order lag and a <= g tan 30 deg.
+
+    The autopilot model: v_ref = vel_sp + (pos_sp - p) (speed-limited to 18 m/s),
+    a = (v_ref - v) / lag_s, saturated. Returns the trajectory (steps, n, 3) and the minimum
+    pair centre distance.
+    """
+    p, v = pos.astype(float).copy(), np.zeros_like(pos, dtype=float)
+    sub = round(DT_MISSION / DT_PHYS)
+    traj = []
+    min_pair = np.inf
+    iu = np.triu_indices(len(p), 1)
+    for _ in range(round(seconds / DT_MISSION)):
+        pos_sp, vel_sp = avoid(p, v, goal, np.zeros_like(p))
+        for _ in range(sub):
+            v_ref = vel_sp + (pos_sp - p)
+            speed = np.linalg.norm(v_ref, axis=1, keepdims=True)
+            v_ref *= np.minimum(1.0, 18.0 / np.maximum(speed, 1e-12))
+            a = (v_ref - v) / lag_s
+            norm = np.linalg.norm(a, axis=1, keepdims=True)
+            a *= np.minimum(1.0, A_MAX / np.maximum(norm, 1e-12))
+            v = v + a * DT_PHYS
+            p = p + v * DT_PHYS
+            traj.append(p.copy())
+            d = np.linalg.norm(p[:, None] - p[None], axis=2)
+            min_pair = min(min_pair, float(d[iu].min()))
+    return np.array(traj), min_pair
+
+
+TEAM_START = np.array(
+    [[-14.0, -2.0, 10.0], [-14.0, 2.0, 10.0], [-16.0, -2.0, 12.0], [-16.0, 2.0, 12.0]]
+)
+TEAM_GOALS = {
+    # Diagonal swap through the common centre (symmetric: the jam a projection alone keeps).
+    "swap": TEAM_START[[3, 2, 1, 0]],
+    # A rotation: everyone to a neighbour's place.
+    "rotate": TEAM_START[[1, 3, 0, 2]],
+    # The small end-to-end scenario's first search goals: spread out along y.
+    "spread": np.array(
+        [
+            [-15.25, -8.25, 11.19],
+            [-15.25, 2.75, 11.19],
+            [-15.25, -2.75, 11.19],
+            [-15.25, 8.25, 11.19],
+        ]
+    ),
+}
+SMALL_BUILDING = np.array([[0.0, -4.0, 10.0, 2.0]])
+
+
+@pytest.mark.parametrize("case", sorted(TEAM_GOALS))
+def test_shuffling_team_stays_local_collision_free_and_arrives(case: str) -> None:
+    """Four UAVs 4 m apart trade places: the avoidance bends paths locally, nobody runs away.
+
+    Before the repulsion was bounded and the braking constraints projected one at a time, the
+    swap drove vehicles tens of metres out at top speed (parallel constraints of three team
+    mates over-corrected, and the reciprocal bound fed the measured velocity back).
+    """
+    goal = TEAM_GOALS[case]
+    avoid = make(4, SMALL_BUILDING)
+    traj, min_pair = fly_lagged(avoid, TEAM_START, goal, 15.0)
+    lo = np.minimum(TEAM_START, goal).min(axis=0)
+    hi = np.maximum(TEAM_START, goal).max(axis=0)
+    excursion = np.maximum(np.maximum(lo - traj, traj - hi), 0.0).max()
+    assert excursion < 2.0, f"left the start/goal box by {excursion:.2f} m"
+    assert min_pair > 0.6 + 0.3  # body radii plus part of the margin
+    err = np.linalg.norm(traj[-round(2.0 / DT_PHYS) :] - goal, axis=2).max()
+    assert err < 0.3, f"not settled on the goals in the last 2 s: {err:.2f} m"
+    assert np.linalg.norm(traj[round(8.0 / DT_PHYS) :] - goal, axis=2).max() < 0.5  # by 8 s
+
+
+def test_repulsion_is_saturated_in_safe_mode_not_in_paper_mode() -> None:
+    """Two UAVs almost touching, goals 3 m sideways: the push apart is at most |F_att|."""
+    pos = np.array([[0.0, 0.0, 10.0], [0.0, 1.0, 10.0]])
+    goal = pos + np.array([3.0, 0.0, 0.0])
+    f_att = 3.0  # k_att 1, goal 3 m away; sideways, so no braking constraint binds
+    safe = make(2, np.zeros((0, 4)))
+    _, vel_sp = safe(pos, np.zeros((2, 3)), goal, np.zeros((2, 3)))
+    assert safe.last_active.all()
+    push = vel_sp - (goal - pos)
+    assert np.all(np.linalg.norm(push, axis=1) <= f_att + 1e-9)
+    assert np.all(np.abs(push[:, 1]) > 1.0)  # it does push them apart
+    assert push[0, 1] < 0.0 < push[1, 1]
+    paper = make(2, np.zeros((0, 4)), mode="paper")
+    _, vel_paper = paper(pos, np.zeros((2, 3)), goal, np.zeros((2, 3)))
+    # Unbounded eq. 31 (rho = 1 m, D = 9 m^2: 30 (1 - 1/1.2) 9 = 45 m/s) clipped to 18 m/s:
+    # only its direction survives and the attraction is lost.
+    np.testing.assert_allclose(np.linalg.norm(vel_paper, axis=1), 18.0)
+    assert np.all(np.abs(vel_paper[:, 1]) > 0.9 * 18.0)
+
+
+def test_ground_and_arena_walls_are_never_crossed() -> None:
+    """Goals below the ground and beyond the walls: the vehicles stop at the boundary."""
+    lo, hi = np.array([-20.0, -20.0, 0.0]), np.array([20.0, 20.0, 25.0])
+    radius = np.full(3, 0.3)
+    avoid = Avoidance(
+        CollisionWorld(np.zeros((0, 4)), radius),
+        AvoidanceParams(),
+        np.full(3, 18.0),
+        radius,
+        DT_MISSION,
+        bounds_enu_m=(lo, hi),
+    )
+    start = np.array([[0.0, 0.0, 10.0], [10.0, 0.0, 10.0], [0.0, -10.0, 20.0]])
+    goal = np.array([[0.0, 0.0, -30.0], [80.0, 0.0, 10.0], [0.0, -60.0, 60.0]])
+    traj, _ = fly_lagged(avoid, start, goal, 12.0)
+    assert traj[:, 0, 2].min() > 0.3  # never touches the ground
+    assert traj[:, 1, 0].max() < hi[0] + 0.3
+    assert traj[:, 2, 1].min() > lo[1] - 0.3 and traj[:, 2, 2].max() < hi[2] + 0.3
+    # ... and waits there, as close as the braking allows.
+    assert traj[-1, 0, 2] < 0.3 + 0.3 + 1.0
+    assert traj[-1, 1, 0] > hi[0] - 1.0
