@@ -192,21 +192,44 @@ def _cmd_tracking(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from scenarios.sweep import sweep
+    from scenarios.sweep import parse_seeds, sweep
 
+    seeds = parse_seeds(args.seeds)
     with _Signals() as sig:
         result = sweep(
             _scenario_path(args.scenario),
-            seeds=args.seeds,
-            grid=args.set,
+            seeds=seeds,
+            grid=[*args.set, *args.grid],
             out_dir=Path(args.out),
             workers=args.workers,
             scheduler=args.scheduler,
             duration_s=args.duration,
             stop=sig.stop,
             progress=not args.quiet,
+            physics=args.physics,
         )
-    print(json.dumps(result.get("aggregate", {}), indent=2, default=float))
+    agg = result.get("aggregate", {})
+    if args.json:
+        print(json.dumps(agg, indent=2, default=float))
+    else:
+        ok = agg.get("success", {})
+        lo, hi = ok.get("ci95", [0.0, 1.0])
+        cap = agg.get("capture_time_s", {})
+        p50 = cap.get("p50")
+        print(
+            f"{len(result.get('rows', []))}/{result.get('planned', 0)} runs recorded "
+            f"({result.get('ran', 0)} now, {result.get('skipped', 0)} before), "
+            f"{agg.get('errors', 0)} errors"
+        )
+        print(
+            f"success {ok.get('successes', 0)}/{ok.get('runs', 0)} "
+            f"(95 % CI {lo:.2f}..{hi:.2f}); capture p50 "
+            f"{'-' if p50 is None else f'{p50:.1f} s'} ({cap.get('captured', 0)}/"
+            f"{cap.get('targets', 0)} targets); collisions {agg.get('collisions_total', 0)}"
+        )
+        print(f"table {result.get('table_path')}; aggregate {result.get('aggregate_path')}")
+    if not result.get("complete"):
+        print("sweep incomplete: run the same command again to resume", file=sys.stderr)
     return sig.exit_code(EXIT_OK if result.get("complete") else EXIT_FAILED)
 
 
@@ -285,14 +308,29 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--out", default="runs/tracking")
     t.set_defaults(func=_cmd_tracking)
 
-    sw = sub.add_parser("sweep", help="Monte Carlo sweep on Dask")
+    sw = sub.add_parser(
+        "sweep",
+        help="Monte Carlo sweep over seeds and parameter values on Dask (resumable)",
+        description="Run the scenario for every seed and every combination of grid values "
+        "(--grid/--set KEY=V1,V2,...), on a local Dask cluster or --scheduler; running the "
+        "same command again resumes an interrupted sweep.",
+    )
     scenario_arg(sw, optional=True)
-    sw.add_argument("--seeds", type=int, default=10, help="number of seeds (0..N-1)")
-    sw.add_argument("--out", default="runs/sweep")
-    sw.add_argument("--workers", type=int, default=2)
-    sw.add_argument("--scheduler", help="address of an existing Dask scheduler")
-    sw.add_argument("--duration", type=float)
-    sw.add_argument("--quiet", action="store_true")
+    sw.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="KEY=V1,V2,...",
+        help="a swept parameter (like --set, with comma-separated values); repeatable",
+    )
+    sw.add_argument("--seeds", default="10", help="N (seeds 0..N-1), A:B or A,B,C (default 10)")
+    sw.add_argument("--out", default="runs/sweep", help="sweep folder (default runs/sweep)")
+    sw.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    sw.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://HOST:PORT)")
+    sw.add_argument("--duration", type=float, help="simulated duration of each run [s]")
+    sw.add_argument("--physics", choices=("fmu", "numpy"), default="fmu")
+    sw.add_argument("--json", action="store_true", help="print the whole aggregate as JSON")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(func=_cmd_sweep)
 
     sc = sub.add_parser("schema", help="print the scenario JSON Schema")

@@ -51,6 +51,7 @@ __all__ = [
     "RunSpec",
     "aggregate",
     "parse_grid",
+    "parse_seeds",
     "plan",
     "row_from_summary",
     "run_one",
@@ -169,6 +170,25 @@ def parse_grid(grid: Sequence[str]) -> dict[str, list[str]]:
             raise ScenarioError(f"sweep grid: {key}: repeated value in {rest!r}")
         out[key] = values
     return out
+
+
+def parse_seeds(text: str) -> int | list[int]:
+    """Seeds as written on the command line: ``N`` (0..N-1), ``A:B`` (A..B-1) or ``A,B,C``.
+
+    Raises
+    ------
+    ScenarioError
+        If ``text`` is none of these.
+    """
+    try:
+        if ":" in text:
+            a, b = text.split(":", 1)
+            return list(range(int(a), int(b)))
+        if "," in text:
+            return [int(v) for v in text.split(",") if v.strip()]
+        return int(text)
+    except ValueError:
+        raise ScenarioError(f"sweep: seeds: expected N, A:B or A,B,C, got {text!r}") from None
 
 
 def _seed_list(seeds: int | Sequence[int]) -> list[int]:

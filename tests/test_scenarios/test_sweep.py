@@ -291,3 +291,19 @@ def test_wilson_interval_and_grid_parsing() -> None:
     assert agg["success"]["rate"] == 0.5
     assert agg["min_distance_m"]["uav_uav"]["p50"] == pytest.approx(2.0)
     assert math.isclose(agg["min_distance_m"]["uav_uav"]["p10"], 1.2)
+
+
+def test_cli_sweep_bad_grid_and_seeds(tmp_path: Path) -> None:
+    from scenarios.cli import EXIT_BAD_INPUT, main
+    from scenarios.sweep import parse_seeds
+
+    scn_file = tmp_path / "fast.toml"
+    scn_file.write_text(FAST, encoding="utf-8")
+    out = tmp_path / "out"
+    base = ["sweep", str(scn_file), "--out", str(out), "--quiet"]
+    assert main([*base, "--grid", "mission.rho_star=2,3"]) == EXIT_BAD_INPUT
+    assert main([*base, "--seeds", "x"]) == EXIT_BAD_INPUT
+    assert not out.exists()
+    assert parse_seeds("4") == 4
+    assert parse_seeds("3:6") == [3, 4, 5]
+    assert parse_seeds("1,5,9") == [1, 5, 9]
