@@ -45,6 +45,9 @@ vehicle's centre), rho0 = 1.2 m fixed, k_rep = 30, n = 2, unsaturated distance f
   so the APF deviates the command but cannot replace it: eq. 31 grows as 1/rho^2 and reaches
   thousands of m/s near an obstacle, and the speed clip would then keep only its direction.
   Safety does not rest on the APF magnitude; the braking constraints carry it.
+- Before the constraints the command is slew-limited (``command_accel_mps2``) from the last command
+  of a vehicle already under avoidance (from its measured velocity on its first tick), so that APF
+  swings become ramps the autopilot can follow. The braking constraints are not slew-limited.
 - The distance factor is capped at ``distance_factor_cap_m`` so that a goal 100 m away does not
   make the repulsion 10^4 times stronger than next to the goal.
 """
@@ -106,6 +109,11 @@ class AvoidanceParams:
         Further saturation of the summed repulsion at this multiple of the goal-seeking command
         ``|desired_vel + F_att|`` ("safe"): the APF bends the path but does not drive a vehicle
         away faster than it wants to go; None: no such limit.
+    command_accel_mps2 : float or None
+        Slew limit of the command before the braking constraints ("safe") [m/s^2]: the APF's
+        swings become ramps the autopilot can follow (a vertical step asks for more than g and
+        the thrust drops to 0, taking the horizontal control with it). The braking constraints
+        are applied after it and are not limited. None: no limit.
     sidestep_gain : float
         Sideways velocity added per m/s of closing speed a braking constraint removes, to the
         right of the obstacle (horizontal; "safe") [-]. 0: pure projection.
@@ -129,6 +137,7 @@ class AvoidanceParams:
     lead_time_s: float | None = None
     repulsion_speed_fraction: float | None = 0.5
     repulsion_attraction_ratio: float | None = 1.0
+    command_accel_mps2: float | None = G_MPS2 * float(np.tan(MAX_TILT_RAD))
     sidestep_gain: float = 0.5
     ground_z_m: float | None = 0.0
 
@@ -269,6 +278,7 @@ class Avoidance:
         self._plane_offset = np.array(offsets, dtype=np.float64)
         self._plane_pad = np.array(pads, dtype=np.float64)
         self.last_active = np.zeros(self.n, dtype=bool)
+        self._last_cmd = np.zeros((self.n, 3))
 
     def __call__(
         self,
@@ -333,6 +343,11 @@ class Avoidance:
             force = _clip_speed(force, limit)
         v_cmd = v_goal + force
         v_cmd = _clip_speed(v_cmd, self.max_speed_mps)
+        if self.safe and prm.command_accel_mps2 is not None:
+            # Slew limit on the goal-seeking part of the command: from the last command of a
+            # vehicle already under avoidance, from its measured velocity on the first tick.
+            prev = np.where(self.last_active[:, None], self._last_cmd, v)
+            v_cmd = prev + _clip_speed(v_cmd - prev, np.full(n, prm.command_accel_mps2 * self.dt_s))
 
         binding = np.zeros(veh.shape, dtype=bool)
         if self.safe and veh.size:
@@ -375,6 +390,7 @@ class Avoidance:
         active = np.zeros(n, dtype=bool)
         active[veh[influenced | binding]] = True
         self.last_active = active
+        self._last_cmd = v_cmd
         pos_sp = np.where(active[:, None], p + v_cmd * self.lead_time_s, goal)
         vel_sp = np.where(active[:, None], v_cmd, v_des)
         return pos_sp, vel_sp

@@ -224,7 +224,14 @@ def test_repulsion_is_saturated_in_safe_mode_not_in_paper_mode() -> None:
     pos = np.array([[0.0, 0.0, 10.0], [0.0, 1.0, 10.0]])
     goal = pos + np.array([3.0, 0.0, 0.0])
     f_att = 3.0  # k_att 1, goal 3 m away; sideways, so no braking constraint binds
-    safe = make(2, np.zeros((0, 4)))
+    radius = np.full(2, 0.3)
+    safe = Avoidance(
+        CollisionWorld(np.zeros((0, 4)), radius),
+        AvoidanceParams(command_accel_mps2=None),  # the slew limit would hide the force
+        np.full(2, 18.0),
+        radius,
+        DT_MISSION,
+    )
     _, vel_sp = safe(pos, np.zeros((2, 3)), goal, np.zeros((2, 3)))
     assert safe.last_active.all()
     push = vel_sp - (goal - pos)
