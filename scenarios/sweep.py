@@ -759,6 +759,8 @@ def sweep(
                     s = pending.pop(fut)
                     if fut.status == "finished":
                         row = fut.result()
+                        if stop.is_set() and not row["complete"] and row["status"] == "ok":
+                            continue  # cut short by the interrupt: it runs again on restart
                     elif stop.is_set():
                         continue  # interrupted, not failed: it runs again on restart
                     else:
