@@ -130,6 +130,7 @@ def _mission_and_metrics(
         body_radius_m=radii,
         dt_s=scn.mission_period_s,
         cooperative=np.array([v.role == "searcher" for v in scn.vehicles]),
+        bounds_enu_m=(lo, hi),
     )
     cfg = MissionConfig(
         roles=tuple(v.role for v in scn.vehicles),
