@@ -52,6 +52,7 @@ from mission.teams import Phase, TeamInfo
 
 AvoidFn = Callable[[FloatArray, FloatArray, FloatArray, FloatArray], tuple[FloatArray, FloatArray]]
 
+SEARCH_MODES = ("coverage", "random", "rake", "lanes")
 SEARCHER = "searcher"
 TARGET = "target"
 
@@ -89,14 +90,15 @@ class MissionConfig:
     capture_tolerance_m, capture_hold_s : float
         Capture criterion (each member within the tolerance of its slot for the hold time).
     search : str
-        ``"coverage"`` (default: a rake of the free searchers), ``"lanes"`` (independent lanes)
-        or ``"random"`` (the paper's random patrol), see :mod:`mission.search`.
+        ``"coverage"`` (default: random waypoints in the targets' flight box), ``"random"``
+        (the paper's random patrol over the whole arena), ``"rake"`` (a line abreast sweeping
+        lanes) or ``"lanes"`` (independent lane sweep), see :mod:`mission.search`.
     lane_spacing_m : float or None
         ``lanes``: lane and layer spacing (default twice the detection radius).
     rake_spacing_m : float or None
-        ``coverage``: distance between neighbours in the rake (default 2 d - 0.5 m = 5.5 m).
+        ``rake``: distance between neighbours in the rake (default 2 d - 0.5 m = 5.5 m).
     sweep_half_width_m : float
-        ``coverage``: half-width of the band one searcher reliably detects a fleeing target in
+        ``rake``: half-width of the band one searcher reliably detects a fleeing target in
         (1.5 m with the default target behaviour: measured, see the README).
     search_speed_mps : float or None
         Patrol speed (default each searcher's max speed).
@@ -230,10 +232,8 @@ class Mission:
         bad = [r for r in cfg.roles if r not in (SEARCHER, TARGET)]
         if bad:
             raise ValueError(f"roles: expected 'searcher' or 'target', got {bad[0]!r}")
-        if cfg.search not in ("coverage", "lanes", "random"):
-            raise ValueError(
-                f"search: expected 'coverage', 'lanes' or 'random', got {cfg.search!r}"
-            )
+        if cfg.search not in SEARCH_MODES:
+            raise ValueError(f"search: expected one of {SEARCH_MODES}, got {cfg.search!r}")
         if len(cfg.names) != n:
             raise ValueError(f"names: expected {n} names, got {len(cfg.names)}")
         self.cfg = cfg
@@ -406,6 +406,14 @@ class Mission:
         lo[2] = max(lo[2], self._lo[2] + self.cfg.ground_clearance_m)
         return lo, np.maximum(hi, lo)
 
+    def _waypoint_box(self) -> tuple[FloatArray, FloatArray]:
+        """``coverage``: where the targets fly; ``random``: the whole arena (2 m margin)."""
+        if self.cfg.search == "coverage":
+            return self._search_box()
+        lo, hi = self._lo + 2.0, self._hi - 2.0
+        lo[2] = self._lo[2] + max(2.0, self.cfg.ground_clearance_m)
+        return lo, hi
+
     def _init_search(self, pos: FloatArray) -> None:
         self._search_ready = True
         lo, hi = self._search_box()
@@ -416,7 +424,8 @@ class Mission:
             self._path_s = path_arclength(self._path)
             start = spread_along_path(pos[ids], self._path, self._path_s)
             self._progress = {i: float(s) for i, s in zip(ids, start, strict=True)}
-        else:
+        elif self.cfg.search in ("coverage", "random"):
+            lo, hi = self._waypoint_box()
             wps = random_waypoints(len(ids), lo, hi, self._rng)
             self._waypoint = {i: wps[k] for k, i in enumerate(ids)}
         q = len(self.targets)
@@ -861,7 +870,7 @@ class Mission:
             [cfg.search_speed_mps or float(self._vmax[i]) for i in ids], dtype=np.float64
         )
         p = pos[ids]
-        if cfg.search == "coverage":
+        if cfg.search == "rake":
             return self._rake_setpoints(ids, dt, p, speed)
         if cfg.search == "lanes":
             s = np.array([self._progress[i] for i in ids])
@@ -872,7 +881,7 @@ class Mission:
                 self._progress[i] = float(si)
             goal, tan = path_point(self._path, self._path_s, s)
             return goal, np.where(close[:, None], tan * speed[:, None], 0.0)
-        lo, hi = self._search_box()
+        lo, hi = self._waypoint_box()
         goal = np.stack([self._waypoint[i] for i in ids])
         arrived = np.linalg.norm(goal - p, axis=1) <= max(2.0, 0.15 * float(speed.max()))
         for k in np.flatnonzero(arrived):

@@ -1,28 +1,30 @@
-"""Search patterns: the paper's random-waypoint patrol, independent lanes and a rake sweep.
+"""Search patterns: random-waypoint patrols, a rake sweep and an independent lane sweep.
 
-``random`` (the paper's "UAVs move randomly"): each searcher flies to a waypoint drawn uniformly
-in the search box and draws the next one when within ``arrive_m``.
+The mission offers four (``MissionConfig.search``); the measured detection times are in
+``mission/README.md``.
 
-``coverage`` (default): the free searchers fly a line abreast (a rake) ``rake_spacing`` apart
-across the lanes of the sweep path below. A target that senses pursuers flees the sum of their
-directions, so one between two neighbours of the rake is pushed to their mid-line and passes
-within half the spacing of both: with the spacing under twice the detection radius the rake
-detects everything between its ends, whereas one searcher alone spooks a target out of its
-3 m tube (its effective half-width is about 1.9 m with the default target behaviour). The lane
-spacing is the rake's width plus that effective half-width on each side; the layers are twice
-the vertical effective half-width apart. When the set of free searchers changes, the path is
-rebuilt for the new width and the rake restarts at the path point nearest to its centroid. The
-rake advances only while every one of its searchers is within ``catch_m`` of its point.
+``coverage`` (default): each searcher flies to a waypoint drawn uniformly in the box the targets
+fly in (the arena at the targets' altitude band, 4-40 m by default) and draws the next one on
+arrival. The targets wander the same way, so searchers and targets share one spatial density
+(random-waypoint motion concentrates towards the middle of the box), and the searchers stay
+dispersed; both make encounters more frequent than any uniform sweep of the same box.
+
+``random`` (the paper's "UAVs move randomly"): the same patrol over the whole arena height.
+
+``rake``: the free searchers fly a line abreast ``rake_spacing`` apart along the lanes of a sweep
+path (below). A target that senses pursuers flees the sum of their directions, so one between
+two neighbours of the rake is pushed to their mid-line and passes within half the spacing of
+both: the rake detects what a lone searcher would spook out of its 3 m tube. The lane spacing is
+the rake's width plus an effective half-width on each side, the layers twice that half-width
+apart; when the set of free searchers changes, the path is rebuilt and the rake restarts at the
+path point nearest to its centroid, advancing only while all its searchers are on their points.
 
 ``lanes``: one closed sweep path through the search box, shared by all searchers.
-The box is cut into horizontal altitude layers ``lane_spacing_m`` apart; each layer is swept by
-lanes along X (East), ``lane_spacing_m`` apart in Y, boustrophedon, and consecutive layers run
-in opposite Y order so that layer changes are short. With the lane spacing at twice the
-detection radius, the detection tubes cover pi/4 of the box's cross-section per sweep. The
-searchers start equally spaced along the cycle (assigned to the offsets with the smallest total
-distance) and all advance in the same sense, so each sweeps 1/n of the cycle per lap and the
-sweep has no gaps. A searcher advances along the path only while it is within ``catch_m`` of its
-path point (it first flies there); one taken off the search leaves its share unswept.
+The box is cut into horizontal altitude layers; each layer is swept by lanes along X (East),
+boustrophedon, and consecutive layers run in opposite Y order so that layer changes are short.
+The searchers start equally spaced along the cycle (assigned to the offsets with the smallest
+total distance) and all advance in the same sense, so each sweeps 1/n of the cycle per lap. A
+searcher advances along the path only while it is within ``catch_m`` of its path point.
 """
 
 from __future__ import annotations
@@ -159,6 +161,27 @@ def nearest_arclength(
     pts, _ = path_point(waypoints_enu, cum, s)
     p = check_shape("point_enu", point_enu, (3,))
     return float(s[int(np.argmin(np.linalg.norm(pts - p, axis=1)))])
+
+
+def turn_towards(current: FloatArray, desired: FloatArray, max_angle_rad: float) -> FloatArray:
+    """Horizontal unit vector turned from ``current`` towards ``desired`` by at most the angle.
+
+    Parameters
+    ----------
+    current, desired : ndarray, shape (3,)
+        Horizontal unit vectors (z = 0).
+    max_angle_rad : float
+        Largest turn [rad].
+
+    Returns
+    -------
+    ndarray, shape (3,)
+    """
+    a = float(np.arctan2(current[1], current[0]))
+    b = float(np.arctan2(desired[1], desired[0]))
+    d = (b - a + np.pi) % (2.0 * np.pi) - np.pi
+    a += float(np.clip(d, -max_angle_rad, max_angle_rad))
+    return np.array([np.cos(a), np.sin(a), 0.0])
 
 
 def random_waypoints(

@@ -268,15 +268,17 @@ TABLE_IV_TARGETS = [(29.31, 144.83, 9.94), (191.43, 147.49, 33.53)]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("search", ["coverage", "random"])
-def test_table_iv_captures_and_parks_both_targets(search):
-    cfg, x = make(TABLE_IV_SEARCHERS, TABLE_IV_TARGETS, search=search)
-    m = Mission(cfg, np.random.default_rng(0 if search == "coverage" else 5))
+def test_table_iv_captures_and_parks_both_targets():
+    # Seed 0: detections at 8.7 and 340.6 s, captures at 17.3 and 355.6 s, parked 51.8, 397.0 s.
+    cfg, x = make(TABLE_IV_SEARCHERS, TABLE_IV_TARGETS)
+    m = Mission(cfg, np.random.default_rng(0))
 
     def until(ev):
         return sum(e["kind"] == "parked" for e in ev) == 2
 
-    events, _ = run(m, cfg, x, 1200.0, until=until)
+    events, t = run(m, cfg, x, 1200.0, until=until)
+    assert t < 600.0
+    assert len([e for e in events if e["kind"] == "captured"]) == 2
     parked = [e for e in events if e["kind"] == "parked"]
     assert len(parked) == 2, [(e["t_s"], e["kind"]) for e in events if e["kind"] != "bid"]
     teams = m.teams()
