@@ -75,6 +75,8 @@ class AutopilotGains:
         (they meet at ``|e_z| = 2 a (L1/K1)^2 = 3.1 m``; eq. 9 holds exactly inside)
     min_vertical_speed_fraction : the vertical speed limit is ``v_max`` times the vertical share
         of the way to go (``e + 1 s * vel_ref``), at least this fraction
+    min_thrust_g : floor of the vertical specific force demand, as a fraction of g: braking a
+        climb never cuts the thrust to zero, which would leave no horizontal authority
     thrust_max_g : default thrust bound as a multiple of the weight ``m g`` (when the autopilot
         is not given ``thrust_max_n``)
     pd_kp_per_m, pd_kd_s_per_m : gains of the PD baseline (``ref = kp e + kd e'``), equal to the
@@ -92,6 +94,7 @@ class AutopilotGains:
     max_tilt_rad: float = math.radians(30.0)
     governor_gain_s_per_m: float = 0.2
     thrust_max_g: float = 3.0
+    min_thrust_g: float = 0.3
     brake_z_mps2: float = 4.9
     min_vertical_speed_fraction: float = 0.2
     pd_kp_per_m: float = 0.25
@@ -208,6 +211,7 @@ class Autopilot:
         approach = np.minimum(g.K1 / g.L1 * np.abs(ez), np.sqrt(2.0 * g.brake_z_mps2 * np.abs(ez)))
         vz_cmd = np.clip(vref[:, 2] + np.sign(ez) * approach, -vz_cap, vz_cap)
         fz = pr.g + g.L1 * (vz_cmd - vz) + aref[:, 2] + pr.d * vz  # U1 cos(phi)cos(theta)/m
+        fz = np.maximum(fz, g.min_thrust_g * pr.g)
 
         # horizontal: fuzzy feedback plus acceleration feed-forward, world axes
         a_h = aref[:, 0:2]

@@ -184,3 +184,18 @@ def test_total_tilt_limit_scales_both_axes() -> None:
         tilt.append(total_tilt_rad(x)[0])
     assert max(tilt) <= 0.2 + 1e-6 and max(tilt) > 0.19
     assert x[0, 6] == pytest.approx(-math.asin(math.sin(x[0, 7]) * math.cos(x[0, 6])), rel=1e-3)
+
+
+def test_braking_a_fast_climb_keeps_thrust_above_the_floor() -> None:
+    """A vehicle climbing at 15 m/s told to hold its altitude brakes without cutting the thrust
+    to zero (zero thrust would leave it no horizontal authority)."""
+    params = VehicleParams.from_mapping(1, {})
+    ap = Autopilot(params, np.array([18.0]))
+    state = np.zeros((1, 12))
+    state[0, 2] = 20.0
+    state[0, 5] = 15.0
+    sp = SetpointTable(1, np.array([[3.0, 0.0, 20.0]]), np.zeros(1))
+    u = ap.compute(state, sp)
+    floor = AutopilotGains().min_thrust_g * 9.81 * 1.0
+    assert u[0, 0] == pytest.approx(floor, rel=1e-9)
+    assert u[0, 0] > 0.0
