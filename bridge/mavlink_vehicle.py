@@ -37,13 +37,17 @@ from mission import frames
 from mission.fleet import FloatArray
 from mission.link_protocol import (
     BARRIER_NAME,
+    LAYOUTS,
     VEHICLE_COMPONENT_ID,
     CopterMode,
     Px4AutoSubMode,
     Px4MainMode,
+    RawPacket,
     TypeMask,
+    pack_v2,
     px4_custom_mode,
     signing_timestamp,
+    split_v2,
 )
 
 US = 1_000_000
@@ -61,6 +65,43 @@ PX4_FORCE_MAGIC = 21196
 _HARMLESS_UNSIGNED = frozenset(
     {mavlink2.MAVLINK_MSG_ID_HEARTBEAT, mavlink2.MAVLINK_MSG_ID_RADIO_STATUS}
 )
+
+
+_M = mavlink2
+_POS_BITS, _VEL_BITS = int(TypeMask.POS_IGNORE), int(TypeMask.VEL_IGNORE)
+_ACC_BITS, _YAW_BIT = int(TypeMask.ACC_IGNORE), int(TypeMask.YAW_IGNORE)
+_LPN = LAYOUTS[_M.MAVLINK_MSG_ID_LOCAL_POSITION_NED]
+_ATT = LAYOUTS[_M.MAVLINK_MSG_ID_ATTITUDE]
+_NVI = LAYOUTS[_M.MAVLINK_MSG_ID_NAMED_VALUE_INT]
+_SPT = LAYOUTS[_M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED]
+_BARRIER_BYTES = BARRIER_NAME.encode()
+# Messages the endpoint decodes itself (unsigned); everything else goes through pymavlink.
+_FAST_IN = frozenset({_SPT.msg_id, _NVI.msg_id})
+
+# One vehicle's telemetry inputs in MAVLink frames, as Python floats:
+# (local position NED [m], velocity NED [m/s], Euler angles NED [rad], body rates FRD [rad/s],
+#  world position NED [m]).
+NedRow = tuple[list[float], list[float], list[float], list[float], list[float]]
+
+
+def telemetry_rows(states_enu: FloatArray, local_origins_enu: FloatArray) -> list[NedRow]:
+    """Convert the whole fleet to MAVLink frames at once, one :data:`NedRow` per vehicle.
+
+    Parameters
+    ----------
+    states_enu : ndarray (n, 12)
+        True fleet state (ENU).
+    local_origins_enu : ndarray (n, 3)
+        World position of each vehicle's LOCAL_NED origin [m].
+    """
+    pos_ned, vel_ned, eul_ned, rates_frd = frames.state_enu_to_ned(states_enu)
+    local_ned = frames.enu_to_ned_pos(np.asarray(states_enu)[..., 0:3] - local_origins_enu)
+    return list(
+        zip(
+            local_ned.tolist(), vel_ned.tolist(), eul_ned.tolist(), rates_frd.tolist(),
+            pos_ned.tolist(), strict=True,
+        )
+    )  # fmt: skip
 
 
 class Behaviour(Enum):
@@ -233,6 +274,7 @@ class MavlinkVehicle:
         self._next_due_us: dict[int, int] = {}
         self._state = np.asarray(state0_enu, dtype=np.float64).copy()
         self._now_us = 0
+        self._ned: NedRow | None = None
         self.armed = bool(airborne)
         self.behaviour = Behaviour.HOLD if airborne else Behaviour.IDLE
         self._hold_pos = self._state[0:3].copy()
@@ -339,27 +381,56 @@ class MavlinkVehicle:
         out, self._sink.packets = self._sink.packets, []
         return out
 
-    def receive_bytes(self, data: bytes, now_us: int) -> list[mavlink2.MAVLink_message]:
-        """Parse one datagram and handle every message in it; return the messages accepted."""
+    def receive_bytes(self, data: bytes, now_us: int) -> list[bytes]:
+        """Parse one datagram and handle every message in it; return the packets accepted.
+
+        Unsigned setpoints and barriers are decoded directly (``link_protocol.split_v2``);
+        everything else, and every packet when signing is on, goes through pymavlink.
+        """
         self._now_us = now_us
+        parts = None if self._signed else split_v2(data, _FAST_IN)
+        if parts is None:
+            return self._receive_pymavlink(data, now_us)
+        accepted: list[bytes] = []
+        for part in parts:
+            if isinstance(part, RawPacket):
+                self.stats.packets_in += 1
+                accepted.append(part.packet)
+                self._handle_raw(part, now_us)
+            else:
+                accepted.extend(self._receive_pymavlink(part, now_us))
+        return accepted
+
+    def _receive_pymavlink(self, data: bytes, now_us: int) -> list[bytes]:
         try:
             msgs = self.mav.parse_buffer(data) or []
         except mavlink2.MAVError:
             self.stats.junk += 1
             return []
-        accepted: list[mavlink2.MAVLink_message] = []
+        accepted: list[bytes] = []
         for msg in msgs:
             if msg.get_type() == "BAD_DATA":
                 if "signature" not in str(getattr(msg, "reason", "")):
                     self.stats.junk += 1
                 continue
             self.stats.packets_in += 1
-            accepted.append(msg)
+            accepted.append(bytes(msg.get_msgbuf()))
             try:
                 self.handle(msg, now_us)
             except (ValueError, OverflowError):  # a malformed field must not stop the vehicle
                 self.stats.junk += 1
         return accepted
+
+    def _handle_raw(self, p: RawPacket, now_us: int) -> None:
+        """The fast path of :meth:`handle` for SET_POSITION_TARGET_LOCAL_NED and the barrier."""
+        v = p.values
+        if p.msg_id == _NVI.msg_id:  # (time_boot_ms, value, name)
+            if v[2].rstrip(b"\x00") == _BARRIER_BYTES:
+                self.barriers_received.append(int(v[1]))
+            return
+        if v[13] not in (0, self.sysid):  # target_system
+            return
+        self._setpoint_fields(v[12], v[15], v[1:4], v[4:7], v[7:10], v[10], now_us)
 
     # ----------------------------------------------------------------- message handling
     def handle(self, msg: mavlink2.MAVLink_message, now_us: int) -> None:
@@ -384,7 +455,10 @@ class MavlinkVehicle:
                               msg.y * 1e-7, msg.z], msg,
             )  # fmt: skip
         elif kind == "SET_POSITION_TARGET_LOCAL_NED":
-            self._setpoint_msg(msg, now_us)
+            self._setpoint_fields(
+                msg.type_mask, msg.coordinate_frame, (msg.x, msg.y, msg.z),
+                (msg.vx, msg.vy, msg.vz), (msg.afx, msg.afy, msg.afz), msg.yaw, now_us,
+            )  # fmt: skip
         elif kind == "PARAM_REQUEST_LIST":
             for idx in range(len(self.params.values)):
                 self._param_value(idx)
@@ -569,30 +643,42 @@ class MavlinkVehicle:
         self._statustext(f"Takeoff to {rel:.1f} m")
         return mavlink2.MAV_RESULT_ACCEPTED
 
-    def _setpoint_msg(self, msg: mavlink2.MAVLink_message, now_us: int) -> None:
-        mask = TypeMask(msg.type_mask & 0xFFF)
-        if msg.coordinate_frame != mavlink2.MAV_FRAME_LOCAL_NED:
+    def _setpoint_fields(
+        self,
+        type_mask: int,
+        frame: int,
+        pos: tuple[float, ...],
+        vel: tuple[float, ...],
+        acc: tuple[float, ...],
+        yaw_field: float,
+        now_us: int,
+    ) -> None:
+        """Accept or reject one SET_POSITION_TARGET_LOCAL_NED (NED fields as sent)."""
+        mask = type_mask & 0xFFF
+        if frame != mavlink2.MAV_FRAME_LOCAL_NED:
             self._reject_setpoint("frame not LOCAL_NED")
             return
-        groups = []
+        groups: list[FloatArray | None] = []
         for bits, values in (
-            (TypeMask.POS_IGNORE, (msg.x, msg.y, msg.z)),
-            (TypeMask.VEL_IGNORE, (msg.vx, msg.vy, msg.vz)),
-            (TypeMask.ACC_IGNORE, (msg.afx, msg.afy, msg.afz)),
+            (_POS_BITS, pos),
+            (_VEL_BITS, vel),
+            (_ACC_BITS, acc),
         ):
             used = mask & bits
             if used not in (0, bits):  # partial groups are not supported
                 self._reject_setpoint("partial type_mask")
                 return
-            arr = None if used else np.array(values, dtype=np.float64)
-            if arr is not None and not np.all(np.isfinite(arr)):
+            if used:
+                groups.append(None)
+                continue
+            if not all(math.isfinite(x) for x in values):
                 self._reject_setpoint("NaN in an enabled field")
                 return
-            groups.append(arr)
+            groups.append(np.array(values, dtype=np.float64))
         if groups[0] is None and groups[1] is None:
             self._reject_setpoint("neither position nor velocity")
             return
-        yaw = None if mask & TypeMask.YAW_IGNORE else float(msg.yaw)
+        yaw = None if mask & _YAW_BIT else float(yaw_field)
         if yaw is not None and not math.isfinite(yaw):
             self._reject_setpoint("NaN yaw")
             return
@@ -687,10 +773,15 @@ class MavlinkVehicle:
         return ActiveSetpoint(self._hold_pos.copy(), np.zeros(3), None, self._hold_yaw)
 
     # ----------------------------------------------------------------- telemetry
-    def telemetry(self, now_us: int, state_enu: FloatArray) -> None:
-        """Queue every message whose interval has elapsed at ``now_us`` (simulated time)."""
+    def telemetry(self, now_us: int, state_enu: FloatArray, ned: NedRow | None = None) -> None:
+        """Queue every message whose interval has elapsed at ``now_us`` (simulated time).
+
+        ``ned`` is this vehicle's row of :func:`telemetry_rows` (the simulator converts the
+        whole fleet at once); computed here when not given.
+        """
         self._now_us = now_us
         self._state = np.asarray(state_enu, dtype=np.float64).copy()
+        self._ned = ned
         for msg_id, interval in self.intervals_us.items():
             if interval <= 0:
                 continue
@@ -698,21 +789,45 @@ class MavlinkVehicle:
             if now_us >= due:
                 self._emit(msg_id)
                 self._next_due_us[msg_id] = now_us + interval
+        self._ned = None
 
     def barrier_reply(self, tick: int) -> None:
         """Close tick ``tick``'s telemetry with the lockstep barrier message."""
-        self._send(
-            mavlink2.MAVLink_named_value_int_message(
-                self._now_us // 1000, BARRIER_NAME.encode(), int(tick)
-            )
-        )
+        t_ms = (self._now_us // 1000) & 0xFFFFFFFF
+        if not self._signed:
+            self._queue(pack_v2(_NVI, self.mav, t_ms, int(tick), _BARRIER_BYTES))
+            return
+        self._send(mavlink2.MAVLink_named_value_int_message(t_ms, _BARRIER_BYTES, int(tick)))
+
+    def _queue(self, packet: bytes) -> None:
+        """Queue a packet encoded by ``link_protocol.pack_v2`` (unsigned only)."""
+        self._sink.packets.append(packet)
+        self.stats.packets_out += 1
+
+    def _ned_row(self) -> NedRow:
+        if self._ned is None:
+            self._ned = telemetry_rows(self._state[None], self.local_origin_enu[None])[0]
+        return self._ned
 
     def _emit(self, msg_id: int) -> None:
         s = self._state
         t_ms = (self._now_us // 1000) & 0xFFFFFFFF
-        pos_ned, vel_ned, eul_ned, rates_frd = frames.state_enu_to_ned(s)
-        local_ned = frames.enu_to_ned_pos(s[0:3] - self.local_origin_enu)
         m = mavlink2
+        if msg_id == m.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+            local, vel = self._ned_row()[0:2]
+            if self._signed:
+                self._send(m.MAVLink_local_position_ned_message(t_ms, *local, *vel))
+            else:
+                self._queue(pack_v2(_LPN, self.mav, t_ms, *local, *vel))
+            return
+        if msg_id == m.MAVLINK_MSG_ID_ATTITUDE:
+            eul, rates = self._ned_row()[2:4]
+            if self._signed:
+                self._send(m.MAVLink_attitude_message(t_ms, *eul, *rates))
+            else:
+                self._queue(pack_v2(_ATT, self.mav, t_ms, *eul, *rates))
+            return
+        _, vel_ned, eul_ned, rates_frd, pos_ned = self._ned_row()
         if msg_id == m.MAVLINK_MSG_ID_HEARTBEAT:
             base = m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (
                 m.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0
@@ -753,10 +868,6 @@ class MavlinkVehicle:
             else:
                 landed = m.MAV_LANDED_STATE_IN_AIR
             self._send(m.MAVLink_extended_sys_state_message(m.MAV_VTOL_STATE_MC, landed))
-        elif msg_id == m.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
-            self._send(m.MAVLink_local_position_ned_message(t_ms, *local_ned, *vel_ned))
-        elif msg_id == m.MAVLINK_MSG_ID_ATTITUDE:
-            self._send(m.MAVLink_attitude_message(t_ms, *eul_ned, *rates_frd))
         elif msg_id == m.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
             q = frames.euler_to_quaternion(eul_ned)
             self._send(m.MAVLink_attitude_quaternion_message(t_ms, *q, *rates_frd, [0.0] * 4))
@@ -767,7 +878,7 @@ class MavlinkVehicle:
             self._send(
                 m.MAVLink_global_position_int_message(
                     t_ms, round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
-                    round(rel * 1000), *(int(np.clip(round(v * 100), -32768, 32767))
+                    round(rel * 1000), *(min(max(round(v * 100), -32768), 32767)
                                          for v in vel_ned), hdg,
                 )
             )  # fmt: skip

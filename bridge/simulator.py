@@ -28,7 +28,7 @@ from numpy.typing import ArrayLike
 
 from bridge.autopilot import Autopilot
 from bridge.dynamics import NumpyFleet, VehicleParams
-from bridge.mavlink_vehicle import Behaviour, MavlinkVehicle
+from bridge.mavlink_vehicle import Behaviour, MavlinkVehicle, telemetry_rows
 from bridge.ports import PortPlan, client_address, port_table
 from bridge.setpoints import SetpointError, SetpointTable
 from bridge.transport import TlogWriter, UdpEndpoint, is_barrier, wait_readable
@@ -197,7 +197,7 @@ class Simulator:
         self._state = x0.copy()
         self._time_us = 0
         self.tick_index = 0
-        self._order = np.argsort(sysids, kind="stable")
+        self._order = np.argsort(sysids, kind="stable").tolist()
         self.endpoints = [
             MavlinkVehicle(
                 s.sysid, flavour, x0[i], s.airborne, mission_period_s, self.home,
@@ -207,6 +207,7 @@ class Simulator:
             )
             for i, s in enumerate(specs)
         ]  # fmt: skip
+        self._local_origins = np.stack([e.local_origin_enu for e in self.endpoints])
         self.plan = ports if ports is not None else PortPlan.free(n, gcs_link=gcs_link)
         if self.plan.n != n:
             raise ValueError(f"ports: plan for {self.plan.n} vehicles, {n} given")
@@ -326,9 +327,9 @@ class Simulator:
             for d in box.datagrams:
                 if self._faults[i].silent and not is_barrier(d):
                     continue
-                for msg in ep.receive_bytes(d, now):
+                for pkt in ep.receive_bytes(d, now):
                     if self._tlog is not None:
-                        self._tlog.write(now, bytes(msg.get_msgbuf()))
+                        self._tlog.write(now, pkt)
             box.datagrams.clear()
             box.barrier_seen = False
             g = self._gcs[i]
@@ -405,10 +406,11 @@ class Simulator:
             ts[j] = self._time_us / US
             states[j] = self._state
         now = self._time_us
+        rows = telemetry_rows(self._state, self._local_origins)
         for i in self._order:
             ep = self.endpoints[i]
             ep.update(now, self._state[i])
-            ep.telemetry(now, self._state[i])
+            ep.telemetry(now, self._state[i], rows[i])
             if self.mode == "lockstep":
                 ep.barrier_reply(self.tick_index)
             self._flush(i)

@@ -37,6 +37,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -48,11 +49,16 @@ from mission.link_impair import Impairment
 from mission.link_protocol import (
     BARRIER_NAME,
     GCS_COMPONENT_ID,
+    LAYOUTS,
     VEHICLE_COMPONENT_ID,
     CopterMode,
     Px4MainMode,
+    RawPacket,
     TypeMask,
+    WireLayout,
+    pack_v2,
     signing_timestamp,
+    split_v2,
 )
 
 FLAVOURS = ("encircle", "px4", "ardupilot")
@@ -60,6 +66,18 @@ COMMAND_RETRY_S = 0.5
 COMMAND_ATTEMPTS = 8
 OFFBOARD_STREAM_S = 1.2
 ARDUPILOT_RESEND_S = 0.5
+_M = mavlink2
+_SPT = LAYOUTS[_M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED]
+_NVI = LAYOUTS[_M.MAVLINK_MSG_ID_NAMED_VALUE_INT]
+_BARRIER_BYTES = BARRIER_NAME.encode()
+_ID_HEARTBEAT = _M.MAVLINK_MSG_ID_HEARTBEAT
+_ID_LPN = _M.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+_ID_ATT = _M.MAVLINK_MSG_ID_ATTITUDE
+_ID_GPI = _M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+_ID_ESS = _M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
+_ID_NVI = _M.MAVLINK_MSG_ID_NAMED_VALUE_INT
+# Decoded by the link itself when unsigned (the rest of LAYOUTS only refreshes last_heard_s).
+_FAST_IN = frozenset(LAYOUTS) - {_SPT.msg_id}
 TELEMETRY_IDS = (
     mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
     mavlink2.MAVLINK_MSG_ID_ATTITUDE,
@@ -96,10 +114,9 @@ class _Vehicle:
     start_phase: str = "begin"
     phase_since_s: float = 0.0
     hold_enu: FloatArray | None = None
-    last_sp: mavlink2.MAVLink_message | None = None
+    last_sp: tuple[float | int, ...] | None = None  # SET_POSITION_TARGET_LOCAL_NED, wire order
     last_sp_s: float = -math.inf
     mode_tries: int = 0
-    local_enu: FloatArray | None = None
     origin_known: bool = False
 
 
@@ -222,6 +239,12 @@ class FleetLink:
         self._last_gcs_heartbeat_s = -math.inf
         self._state = np.full((n, N_STATE), np.nan)
         self._state[:, 6:12] = 0.0
+        # Latest telemetry as received (NED/FRD), converted for the whole fleet after each drain.
+        self._raw_local = np.full((n, 6), np.nan)  # LOCAL_POSITION_NED x, y, z, vx, vy, vz
+        self._raw_att = np.zeros((n, 6))  # ATTITUDE roll, pitch, yaw, rates
+        self._have_att = np.zeros(n, dtype=bool)
+        self._gps_enu = np.full((n, 3), np.nan)
+        self._dirty = False
         self._connect_started = False
         self._start_deadline_s: float | None = None
         self._connect_deadline_s: float | None = None
@@ -299,6 +322,23 @@ class FleetLink:
             else:
                 self._sendto(i, pkt)
         self._sink.packets.clear()
+
+    def _send_wire(
+        self, i: int, layout: WireLayout, wire: tuple[Any, ...], payload: bool = True
+    ) -> None:
+        """Send a message given by its wire-order fields: hand-packed when unsigned."""
+        if self._key is not None:
+            cls = mavlink2.mavlink_map[layout.msg_id]
+            self._send(i, cls(**dict(zip(layout.fields, wire, strict=True))), payload)
+            return
+        if self._vehicles[i].remote is None:
+            return
+        pkt = pack_v2(layout, self._enc, *wire)
+        if payload and self._impair.active:
+            for due_i, due in self._impair_submit(i, pkt):
+                self._sendto(due_i, due)
+        else:
+            self._sendto(i, pkt)
 
     def _impair_submit(self, i: int, pkt: bytes) -> list[tuple[int, bytes]]:
         return [
@@ -380,19 +420,14 @@ class FleetLink:
                 and v.last_sp is not None
                 and self.clock_s - v.last_sp_s >= ARDUPILOT_RESEND_S
             ):
-                self._send(i, v.last_sp)
+                self._send_wire(i, _SPT, v.last_sp)
                 v.last_sp_s = self.clock_s
         for d in self._impair.due(self.clock_s):
             self._sendto(*self._unpack_due(d))
         if self.lockstep:
+            wire = (round(self.clock_s * 1000), self._tick, _BARRIER_BYTES)
             for i in range(self.n):
-                self._send(
-                    i,
-                    mavlink2.MAVLink_named_value_int_message(
-                        round(self.clock_s * 1000), BARRIER_NAME.encode(), self._tick
-                    ),
-                    payload=False,
-                )
+                self._send_wire(i, _NVI, wire, payload=False)
             self._barrier_pending = True
 
     def send_setpoints(
@@ -442,13 +477,13 @@ class FleetLink:
         nan3 = (math.nan,) * 3
         pv = tuple(float(x) for x in p_ned) if has_pos else nan3
         vv = tuple(float(x) for x in v_ned) if has_vel and v_ned is not None else nan3
-        msg = mavlink2.MAVLink_set_position_target_local_ned_message(
-            round(self.clock_s * 1000) & 0xFFFFFFFF, self._target(i), VEHICLE_COMPONENT_ID,
-            mavlink2.MAV_FRAME_LOCAL_NED, int(mask), *pv, *vv, *nan3, yaw_ned, math.nan,
+        wire = (
+            round(self.clock_s * 1000) & 0xFFFFFFFF, *pv, *vv, *nan3, yaw_ned, math.nan,
+            int(mask), self._target(i), VEHICLE_COMPONENT_ID, mavlink2.MAV_FRAME_LOCAL_NED,
         )  # fmt: skip
-        self._send(i, msg)
+        self._send_wire(i, _SPT, wire)
         v = self._vehicles[i]
-        v.last_sp, v.last_sp_s = msg, self.clock_s
+        v.last_sp, v.last_sp_s = wire, self.clock_s
 
     # ----------------------------------------------------------------- receiving
     def receive(self) -> None:
@@ -471,6 +506,7 @@ class FleetLink:
             self._tick += 1
 
     def _drain(self) -> None:
+        fast = self._key is None
         for k, s in enumerate(self._socks):
             while True:
                 try:
@@ -479,13 +515,98 @@ class FleetLink:
                     break
                 except ConnectionRefusedError:
                     continue
-                try:
-                    msgs = self._parsers[k].parse_buffer(data) or []
-                except mavlink2.MAVError:
+                parts = split_v2(data, _FAST_IN) if fast else None
+                if parts is None:
+                    self._parse(k, addr, data)
                     continue
-                for msg in msgs:
-                    if msg.get_type() != "BAD_DATA":
-                        self._dispatch(k, (addr[0], addr[1]), msg)
+                for part in parts:
+                    if isinstance(part, RawPacket):
+                        self._dispatch_raw(k, addr, part)
+                    else:
+                        self._parse(k, addr, part)
+        if self._dirty:
+            self._refresh_states()
+
+    def _parse(self, k: int, addr: tuple[str, int], data: bytes) -> None:
+        try:
+            msgs = self._parsers[k].parse_buffer(data) or []
+        except mavlink2.MAVError:
+            return
+        for msg in msgs:
+            if msg.get_type() != "BAD_DATA":
+                self._dispatch(k, (addr[0], addr[1]), msg)
+
+    def _refresh_states(self) -> None:
+        """Fleet state in the world frame from the latest NED telemetry (one conversion)."""
+        self._dirty = False
+        s = self._state
+        local = self._raw_local
+        heard = ~np.isnan(local[:, 0])
+        if self.geodetic_reference is None:
+            s[:, 0:3] = np.where(
+                heard[:, None], frames.ned_to_enu_pos(local[:, 0:3]) + self.origin_offsets_enu,
+                s[:, 0:3],
+            )  # fmt: skip
+        else:
+            gps = ~np.isnan(self._gps_enu[:, 0])
+            s[:, 0:3] = np.where(gps[:, None], self._gps_enu, s[:, 0:3])
+        s[:, 3:6] = np.where(heard[:, None], frames.ned_to_enu_vel(local[:, 3:6]), s[:, 3:6])
+        att = self._have_att[:, None]
+        s[:, 6:9] = np.where(att, frames.euler_ned_to_enu(self._raw_att[:, 0:3]), s[:, 6:9])
+        s[:, 9:12] = np.where(att, frames.rates_frd_to_flu(self._raw_att[:, 3:6]), s[:, 9:12])
+
+    def _dispatch_raw(self, k: int, addr: tuple[str, int], p: RawPacket) -> None:
+        """:meth:`_dispatch` for a packet decoded by ``split_v2`` (fields in wire order)."""
+        if p.compid != VEHICLE_COMPONENT_ID:
+            return
+        i = self._vehicle_for(k, (addr[0], addr[1]), p.sysid)
+        if i is None:
+            return
+        v = self._vehicles[i]
+        f = p.values
+        mid = p.msg_id
+        if mid == _ID_NVI and f[2].rstrip(b"\x00") == _BARRIER_BYTES:
+            self._on_barrier(v, f[1], f[0])
+            return
+        v.last_heard_s = self.clock_s
+        if mid == _ID_LPN:  # time_boot_ms, x, y, z, vx, vy, vz
+            self._on_local_position(i, v, f[1:7])
+        elif mid == _ID_ATT:  # time_boot_ms, roll, pitch, yaw, rates
+            self._on_attitude(i, v, f[1:7])
+        elif mid == _ID_HEARTBEAT:  # custom_mode, type, autopilot, base_mode, ...
+            v.armed = bool(f[3] & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
+            v.custom_mode, v.autopilot = f[0], f[2]
+        elif mid == _ID_GPI and self.geodetic_reference is not None:
+            self._on_gps(i, v, f[1] * 1e-7, f[2] * 1e-7, f[3] * 1e-3)
+        elif mid == _ID_ESS:  # vtol_state, landed_state
+            v.landed_state = f[1]
+
+    def _on_barrier(self, v: _Vehicle, value: int, time_boot_ms: int) -> None:
+        v.marker_tick = max(v.marker_tick, int(value))
+        if self.lockstep:
+            self._sim_clock_s = max(self._sim_clock_s, time_boot_ms / 1000.0)
+
+    def _on_local_position(self, i: int, v: _Vehicle, xyz_vxyz: tuple[float, ...]) -> None:
+        self._raw_local[i] = xyz_vxyz
+        v.have_pos = True
+        self._dirty = True
+
+    def _on_attitude(self, i: int, v: _Vehicle, eul_rates: tuple[float, ...]) -> None:
+        self._raw_att[i] = eul_rates
+        self._have_att[i] = True
+        v.have_att = True
+        self._dirty = True
+
+    def _on_gps(self, i: int, v: _Vehicle, lat: float, lon: float, alt: float) -> None:
+        assert self.geodetic_reference is not None
+        ned = frames.geodetic_to_ned([lat, lon, alt], self.geodetic_reference)
+        pos = frames.ned_to_enu_pos(ned)
+        self._gps_enu[i] = pos
+        self._dirty = True
+        if v.have_pos and not v.origin_known:
+            # The vehicle's LOCAL_NED origin in the shared frame, for outgoing setpoints.
+            self.origin_offsets_enu[i] = pos - frames.ned_to_enu_pos(self._raw_local[i, 0:3])
+            v.origin_known = True
 
     def _vehicle_for(self, k: int, addr: tuple[str, int], sysid: int) -> int | None:
         for i, v in enumerate(self._vehicles):
@@ -508,32 +629,20 @@ class FleetLink:
         v = self._vehicles[i]
         kind = msg.get_type()
         if kind == "NAMED_VALUE_INT" and msg.name.rstrip("\x00") == BARRIER_NAME:
-            v.marker_tick = max(v.marker_tick, int(msg.value))
-            if self.lockstep:
-                self._sim_clock_s = max(self._sim_clock_s, msg.time_boot_ms / 1000.0)
+            self._on_barrier(v, msg.value, msg.time_boot_ms)
             return
         v.last_heard_s = self.clock_s
-        s = self._state[i]
         if kind == "HEARTBEAT":
             v.armed = bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
             v.custom_mode, v.autopilot = msg.custom_mode, msg.autopilot
         elif kind == "LOCAL_POSITION_NED":
-            v.local_enu = frames.ned_to_enu_pos([msg.x, msg.y, msg.z])
-            if self.geodetic_reference is None:
-                s[0:3] = v.local_enu + self.origin_offsets_enu[i]
-            s[3:6] = frames.ned_to_enu_vel([msg.vx, msg.vy, msg.vz])
-            v.have_pos = True
+            self._on_local_position(i, v, (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz))
         elif kind == "GLOBAL_POSITION_INT" and self.geodetic_reference is not None:
-            lla = [msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3]
-            s[0:3] = frames.ned_to_enu_pos(frames.geodetic_to_ned(lla, self.geodetic_reference))
-            if v.local_enu is not None and not v.origin_known:
-                # The vehicle's LOCAL_NED origin in the shared frame, for outgoing setpoints.
-                self.origin_offsets_enu[i] = s[0:3] - v.local_enu
-                v.origin_known = True
+            self._on_gps(i, v, msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3)
         elif kind == "ATTITUDE":
-            s[6:9] = frames.euler_ned_to_enu([msg.roll, msg.pitch, msg.yaw])
-            s[9:12] = frames.rates_frd_to_flu([msg.rollspeed, msg.pitchspeed, msg.yawspeed])
-            v.have_att = True
+            self._on_attitude(
+                i, v, (msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed, msg.yawspeed)
+            )
         elif kind == "EXTENDED_SYS_STATE":
             v.landed_state = msg.landed_state
         elif kind == "STATUSTEXT":

@@ -18,8 +18,12 @@ The dialect is ``pymavlink.dialects.v20.common`` throughout (MAVLink 2).
 
 from __future__ import annotations
 
+import struct
+from dataclasses import dataclass
 from enum import IntEnum, IntFlag
+from typing import Any
 
+import fastcrc
 from pymavlink.dialects.v20 import common as mavlink2
 
 BARRIER_NAME = "LOCKSTEP"
@@ -111,3 +115,147 @@ def px4_custom_mode(main: Px4MainMode, sub: Px4AutoSubMode = Px4AutoSubMode.NONE
 def px4_decode_custom_mode(custom_mode: int) -> tuple[int, int]:
     """Inverse of :func:`px4_custom_mode`: ``(main_mode, sub_mode)``."""
     return (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+
+
+# ----------------------------------------------------------------- hand-packed hot messages
+# pymavlink builds a message object, a header object and a bytearray per packet (about 25 us);
+# the lockstep loop sends several packets per vehicle and tick. These functions produce the same
+# bytes for unsigned MAVLink 2 packets (tests compare them with pymavlink's) and decode the few
+# messages the loop reads every tick; anything else (signed packets, MAVLink 1, other messages)
+# goes through pymavlink.
+_MCRF4XX = fastcrc.crc16.mcrf4xx
+_HEADER = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+MAVLINK2_STX = 0xFD
+MAVLINK2_HEADER_LEN = 10
+MAVLINK2_CRC_LEN = 2
+
+
+@dataclass(frozen=True)
+class WireLayout:
+    """Wire layout of one message: id, CRC extra and payload struct (fields in wire order)."""
+
+    msg_id: int
+    crc_extra: int
+    payload: struct.Struct
+    fields: tuple[str, ...]
+
+    @classmethod
+    def of(cls, msg_cls: type[mavlink2.MAVLink_message]) -> WireLayout:
+        return cls(
+            int(msg_cls.id),
+            int(msg_cls.crc_extra),
+            msg_cls.unpacker,
+            tuple(msg_cls.ordered_fieldnames),
+        )
+
+
+LAYOUTS: dict[int, WireLayout] = {
+    lay.msg_id: lay
+    for lay in (
+        WireLayout.of(c)
+        for c in (
+            mavlink2.MAVLink_heartbeat_message,
+            mavlink2.MAVLink_local_position_ned_message,
+            mavlink2.MAVLink_attitude_message,
+            mavlink2.MAVLink_attitude_quaternion_message,
+            mavlink2.MAVLink_global_position_int_message,
+            mavlink2.MAVLink_named_value_int_message,
+            mavlink2.MAVLink_extended_sys_state_message,
+            mavlink2.MAVLink_set_position_target_local_ned_message,
+            mavlink2.MAVLink_position_target_local_ned_message,
+        )
+    )
+}
+
+
+def pack_v2(layout: WireLayout, mav: mavlink2.MAVLink, *wire_values: object) -> bytes:
+    """Encode one unsigned MAVLink 2 packet as ``mav.send`` would, and advance ``mav.seq``.
+
+    Parameters
+    ----------
+    layout : WireLayout
+    mav : pymavlink MAVLink
+        Source of sequence number, system and component id (its counters are updated).
+    *wire_values
+        Payload fields in wire order (``layout.fields``); arrays flattened, strings as bytes.
+
+    Returns
+    -------
+    bytes
+        Header, payload with trailing zero bytes removed (at least one byte kept), CRC.
+    """
+    payload = layout.payload.pack(*wire_values)
+    body = payload.rstrip(b"\x00") or payload[:1]
+    msg_id = layout.msg_id
+    head = _HEADER.pack(
+        MAVLINK2_STX, len(body), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
+        msg_id & 0xFFFF, msg_id >> 16,
+    )  # fmt: skip
+    crc = _MCRF4XX(head[1:] + body + bytes((layout.crc_extra,)), 0xFFFF)
+    packet = head + body + _CRC.pack(crc)
+    mav.seq = (mav.seq + 1) % 256
+    mav.total_packets_sent += 1
+    mav.total_bytes_sent += len(packet)
+    return packet
+
+
+@dataclass(frozen=True)
+class RawPacket:
+    """One decoded unsigned MAVLink 2 packet of a known layout.
+
+    Attributes
+    ----------
+    msg_id, sysid, compid : int
+    values : tuple
+        Payload fields in wire order (``LAYOUTS[msg_id].fields``).
+    packet : bytes
+        The whole packet as received.
+    """
+
+    msg_id: int
+    sysid: int
+    compid: int
+    values: tuple[Any, ...]
+    packet: bytes
+
+
+def split_v2(
+    data: bytes, known: frozenset[int] | dict[int, WireLayout] = LAYOUTS
+) -> list[RawPacket | bytes] | None:
+    """Split a datagram into packets; decode the unsigned MAVLink 2 ones in ``known``.
+
+    Returns the packets in order: a :class:`RawPacket` for a decoded one (CRC checked), the raw
+    bytes of any other complete MAVLink 2 packet (for pymavlink); ``None`` if anything in the
+    datagram is not a complete, well-formed MAVLink 2 packet (the caller then hands the whole
+    datagram to pymavlink, which also counts and skips junk).
+    """
+    out: list[RawPacket | bytes] = []
+    pos, end = 0, len(data)
+    while pos < end:
+        if end - pos < MAVLINK2_HEADER_LEN + MAVLINK2_CRC_LEN or data[pos] != MAVLINK2_STX:
+            return None
+        plen, incompat = data[pos + 1], data[pos + 2]
+        size = MAVLINK2_HEADER_LEN + plen + MAVLINK2_CRC_LEN + (13 if incompat & 1 else 0)
+        stop = pos + size
+        if stop > end:
+            return None
+        packet = data[pos:stop]
+        msg_id = packet[7] | packet[8] << 8 | packet[9] << 16
+        lay = LAYOUTS.get(msg_id) if msg_id in known else None
+        if lay is None or incompat:
+            out.append(packet)
+        else:
+            body_end = MAVLINK2_HEADER_LEN + plen
+            crc = _MCRF4XX(packet[1:body_end] + bytes((lay.crc_extra,)), 0xFFFF)
+            if crc != packet[body_end] | packet[body_end + 1] << 8:
+                return None
+            body = packet[MAVLINK2_HEADER_LEN:body_end]
+            need = lay.payload.size
+            if plen < need:
+                body = body + bytes(need - plen)
+            elif plen > need:
+                body = body[:need]  # extension fields beyond the layout
+            out.append(RawPacket(msg_id, packet[5], packet[6], lay.payload.unpack(body), packet))
+        pos = stop
+    return out
