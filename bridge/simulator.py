@@ -35,6 +35,7 @@ from bridge.transport import TlogWriter, UdpEndpoint, is_barrier, wait_readable
 from mission import frames
 from mission.fleet import N_INPUT, N_STATE, FloatArray, check_shape
 from mission.link_impair import Impairment
+from mission.link_protocol import MAX_SYSTEM_ID
 
 US = 1_000_000
 PARAM_KEYS = ("m", "g", "Jxx", "Jyy", "Jzz", "l", "d")
@@ -42,6 +43,13 @@ PARAM_KEYS = ("m", "g", "Jxx", "Jyy", "Jzz", "l", "d")
 
 def _origin(value: ArrayLike | None) -> FloatArray | None:
     return None if value is None else check_shape("local_origin_enu", value, (3,))
+
+
+def wire_sysid(sysid: int) -> int:
+    """MAVLink system id (1..254) a vehicle with scenario id ``sysid`` (>= 1) sends."""
+    if sysid < 1:
+        raise ValueError(f"sysid must be >= 1, got {sysid}")
+    return (sysid - 1) % MAX_SYSTEM_ID + 1
 
 
 class LockstepTimeout(TimeoutError):
@@ -56,7 +64,9 @@ class VehicleSpec:
     ----------
     name : str
     sysid : int
-        MAVLink system id (1..254, unique in one simulator).
+        System id, unique in one simulator. MAVLink ids are one byte: 1..254 go on the wire as
+        they are; beyond 254 (a fleet larger than one MAVLink network) each vehicle is its own
+        point-to-point link and sends ``wire_sysid(sysid)``, so wire ids repeat.
     params : dict
         Dynamics parameters m, g, Jxx, Jyy, Jzz, l, d (Table I units).
     x0 : ndarray (12,)
@@ -200,7 +210,7 @@ class Simulator:
         self._order = np.argsort(sysids, kind="stable").tolist()
         self.endpoints = [
             MavlinkVehicle(
-                s.sysid, flavour, x0[i], s.airborne, mission_period_s, self.home,
+                wire_sysid(s.sysid), flavour, x0[i], s.airborne, mission_period_s, self.home,
                 local_origin_enu=_origin(s.local_origin_enu),
                 signing_key=signing_key, failsafe_land_after_s=failsafe_land_after_s,
                 max_speed_mps=s.max_speed_mps,

@@ -99,9 +99,17 @@ class UdpEndpoint:
 
 
 def wait_readable(endpoints: list[UdpEndpoint], timeout_s: float) -> list[int]:
-    """Indices of endpoints with data, waiting at most ``timeout_s``."""
+    """Indices of endpoints with data, waiting at most ``timeout_s``.
+
+    Uses ``poll`` (not ``select``), so descriptors above 1024 work (large fleets).
+    """
     if not endpoints:
         return []
-    ready, _, _ = select.select([e.sock for e in endpoints], [], [], max(timeout_s, 0.0))
-    fds = {s.fileno() for s in ready}
-    return [i for i, e in enumerate(endpoints) if e.sock.fileno() in fds]
+    poller = select.poll()
+    index = {}
+    for i, e in enumerate(endpoints):
+        fd = e.sock.fileno()
+        poller.register(fd, select.POLLIN)
+        index[fd] = i
+    ready = poller.poll(max(timeout_s, 0.0) * 1000.0)
+    return sorted(index[fd] for fd, _ in ready if fd in index)

@@ -84,6 +84,19 @@ TELEMETRY_IDS = (
     mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
     mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
 )
+LANDED_STATE_INTERVAL_S = 0.5  # EXTENDED_SYS_STATE: only the start sequence reads it
+
+
+def stream_requests(stream_interval_s: float, gps: bool) -> list[tuple[int, float]]:
+    """``(message id, interval [us])`` the link requests: position and attitude every
+    ``stream_interval_s``, GLOBAL_POSITION_INT too when positions come from GPS (otherwise it
+    keeps the vehicle's default rate), EXTENDED_SYS_STATE every 0.5 s at most."""
+    every = stream_interval_s * 1e6
+    out = [(TELEMETRY_IDS[0], every), (TELEMETRY_IDS[1], every)]
+    if gps:
+        out.append((TELEMETRY_IDS[2], every))
+    out.append((TELEMETRY_IDS[3], max(stream_interval_s, LANDED_STATE_INTERVAL_S) * 1e6))
+    return out
 
 
 @dataclass
@@ -166,8 +179,9 @@ class FleetLink:
     receive_timeout_s : float
         Wall-clock limit for one lockstep wait.
     stream_interval_s : float
-        Interval requested for LOCAL_POSITION_NED, ATTITUDE, GLOBAL_POSITION_INT and
-        EXTENDED_SYS_STATE [s] (the mission period; in lockstep they then arrive every tick).
+        Interval requested for LOCAL_POSITION_NED and ATTITUDE (and GLOBAL_POSITION_INT with a
+        geodetic reference) [s] (the mission period; in lockstep they then arrive every tick);
+        see :func:`stream_requests`.
     """
 
     def __init__(
@@ -223,6 +237,10 @@ class FleetLink:
                 if (host, port) not in bound:
                     bound[(host, port)] = self._open(host, port)
                 self._vehicles.append(_Vehicle(fl, bound[(host, port)], None))
+        self._route: dict[tuple[int, tuple[str, int], int], int] = {}
+        self._by_remote: dict[tuple[int, tuple[str, int]], int] = {
+            (v.sock, v.remote): i for i, v in enumerate(self._vehicles) if v.remote is not None
+        }
         self._sink = _Sink()
         self._enc = mavlink2.MAVLink(
             self._sink, srcSystem=source_system, srcComponent=GCS_COMPONENT_ID
@@ -609,16 +627,41 @@ class FleetLink:
             v.origin_known = True
 
     def _vehicle_for(self, k: int, addr: tuple[str, int], sysid: int) -> int | None:
-        for i, v in enumerate(self._vehicles):
-            if v.sock == k and v.sysid == sysid:
-                if v.remote is None:
-                    v.remote = addr
-                return i
-        for i, v in enumerate(self._vehicles):
-            if v.sock == k and v.sysid is None and (v.remote is None or v.remote == addr):
-                v.sysid, v.remote = sysid, addr
-                return i
-        return None
+        """The vehicle a packet from ``addr`` with ``sysid`` on socket k belongs to.
+
+        A vehicle is identified by its address where that is known (``udpout``: each vehicle is
+        its own point-to-point link, so system ids may repeat in fleets beyond 254), else by
+        system id on a shared bound socket. Resolved once per (socket, address, sysid).
+        """
+        key = (k, addr, sysid)
+        hit = self._route.get(key)
+        if hit is not None:
+            return hit
+        found: int | None = None
+        by_addr = self._by_remote.get((k, addr))
+        if by_addr is not None:
+            v = self._vehicles[by_addr]
+            if v.sysid in (None, sysid):
+                found = by_addr
+        if found is None:
+            for i, v in enumerate(self._vehicles):
+                if v.sock == k and v.sysid == sysid and v.remote in (None, addr):
+                    found = i
+                    break
+        if found is None:
+            for i, v in enumerate(self._vehicles):
+                if v.sock == k and v.sysid is None and (v.remote is None or v.remote == addr):
+                    found = i
+                    break
+        if found is None:
+            return None
+        v = self._vehicles[found]
+        v.sysid = sysid
+        if v.remote is None:
+            v.remote = addr
+        self._by_remote.setdefault((k, addr), found)
+        self._route[key] = found
+        return found
 
     def _dispatch(self, k: int, addr: tuple[str, int], msg: mavlink2.MAVLink_message) -> None:
         if msg.get_srcComponent() != VEHICLE_COMPONENT_ID:
@@ -668,9 +711,9 @@ class FleetLink:
             self._connect_started = True
             self._connect_deadline_s = self.clock_s + timeout_s
             self._last_gcs_heartbeat_s = -math.inf
-            interval_us = self.stream_interval_s * 1e6
+            requests = stream_requests(self.stream_interval_s, self.geodetic_reference is not None)
             for i in range(self.n):
-                for msg_id in TELEMETRY_IDS:
+                for msg_id, interval_us in requests:
                     self.command(i, mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
         self._heartbeat()
         gps = self.geodetic_reference is not None

@@ -207,3 +207,21 @@ def test_fmu_physics_flies_like_numpy() -> None:
     finally:
         sim.close()
         link.close()
+
+
+def test_sysids_beyond_254_repeat_on_the_wire_and_links_stay_apart() -> None:
+    from bridge.simulator import wire_sysid
+
+    assert [wire_sysid(s) for s in (1, 254, 255, 509, 640)] == [1, 254, 1, 1, 132]
+    both = specs(2, airborne=True)
+    both[1].sysid = 255  # the 255th vehicle of a large fleet: wire id 1, like vehicle 0
+    sim = Simulator(both, mode="lockstep", flavour="encircle", physics="numpy")
+    link = FleetLink(sim.addresses(), "encircle", lockstep=True)
+    try:
+        _, goal = fly(sim, link)
+        assert link.sysids == [1, 1]
+        np.testing.assert_allclose(sim.true_states[:, 0:3], goal, atol=0.3)
+        np.testing.assert_allclose(link.states_enu, sim.true_states, atol=1e-4)
+    finally:
+        sim.close()
+        link.close()
