@@ -212,13 +212,13 @@ class Mission(_Section, frozen=True):
     ] = "coverage"
     target_sensing_range_m: Annotated[
         NonNegative, Meta(description="Targets flee pursuers closer than this [m].")
-    ] = 4.0
+    ] = 5.0
     target_flee_speed_mps: Annotated[
         NonNegative, Meta(description="Flee speed of targets [m/s] (at most their max speed).")
-    ] = 3.0
+    ] = 8.0
     target_wander_speed_mps: Annotated[
         NonNegative, Meta(description="Wander speed of undisturbed targets [m/s].")
-    ] = 1.0
+    ] = 4.0
 
 
 class Link(_Section, frozen=True):
