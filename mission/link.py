@@ -269,7 +269,9 @@ class FleetLink:
 
     def _open(self, host: str, port: int) -> int:
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)
+        # One socket hears the whole fleet, which answers a lockstep tick in one burst: ask for a
+        # large buffer (the kernel clamps it to net.core.rmem_max).
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 24)
         s.bind((host, port))
         s.setblocking(False)
         self._socks.append(s)
