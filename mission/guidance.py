@@ -120,6 +120,12 @@ class AvoidanceParams:
     ground_z_m : float or None
         Height of the ground plane, a braking constraint at body radius + margin ("safe") [m];
         None: no ground constraint.
+    brake_priority : bool
+        Braking before turning ("safe"): near an obstacle, the part of the command's deviation
+        from the measured velocity that is tangential to the obstacle (it asks the autopilot to
+        turn, not to brake) is capped so that the braking the measured closing speed needs keeps
+        its share of the acceleration. A vehicle that cannot stop in time any more gets a command
+        that differs from its velocity only along the normal: all of its tilt goes into braking.
     """
 
     k_att: float = 1.0
@@ -140,6 +146,7 @@ class AvoidanceParams:
     command_accel_mps2: float | None = G_MPS2 * float(np.tan(MAX_TILT_RAD))
     sidestep_gain: float = 0.5
     ground_z_m: float | None = 0.0
+    brake_priority: bool = True
 
     def __post_init__(self) -> None:
         if self.mode not in ("paper", "safe"):
@@ -385,6 +392,37 @@ class Avoidance:
                         v_cmd[who[over]] += step * excess[over, None]
                 if not moved:
                     break
+            if prm.brake_priority and live.size:
+                # Braking before turning. An autopilot at its tilt limit splits the tilt between
+                # the components of the velocity error; a fuzzy autopilot saturates each world
+                # axis on its own and then scales both together. A command 4.5 m/s off sideways
+                # and 2.6 m/s off outward left 9 % of the tilt for braking and a UAV slid into a
+                # building. So the deviation of the command from the measured velocity keeps the
+                # braking share of the acceleration that the measured closing speed w needs:
+                # a_req = w^2 / (2 (rho - w tau)), share s = a_req / a_max, and the tangential
+                # deviation is at most sqrt(1 - s^2) / s times the braking (normal) deviation.
+                # One last pure projection then restores every constraint on the command.
+                w_m = np.maximum(closing, 0.0)
+                room = clearance - w_m * self.tau_s
+                a_full = decel / prm.brake_fraction
+                share = np.where(room > 0.0, w_m**2 / (2.0 * a_full * np.maximum(room, 1e-9)), 1.0)
+                share = np.clip(share, 0.0, 1.0)
+                ratio = np.sqrt(1.0 - share**2) / np.maximum(share, 1e-9)
+                for g in groups:
+                    rows = live[g]
+                    who = veh[rows]
+                    dev = v_cmd[who] - v[who]
+                    dn = np.einsum("ij,ij->i", toward[rows], dev)
+                    normal = dn[:, None] * toward[rows]
+                    t_cap = np.where(dn < 0.0, -dn * ratio[rows], np.inf)
+                    v_cmd[who] = v[who] + normal + _clip_speed(dev - normal, t_cap)
+                for g in groups:
+                    rows = live[g]
+                    who = veh[rows]
+                    excess = np.einsum("ij,ij->i", toward[rows], v_cmd[who]) - bound[rows]
+                    over = excess > 1e-9
+                    binding[rows[over]] = True
+                    v_cmd[who[over]] += away[rows[over]] * excess[over, None]
             v_cmd = _clip_speed(v_cmd, self.max_speed_mps)
 
         active = np.zeros(n, dtype=bool)

@@ -267,3 +267,68 @@ def test_ground_and_arena_walls_are_never_crossed() -> None:
     # ... and waits there, as close as the braking allows.
     assert traj[-1, 0, 2] < 0.3 + 0.3 + 1.0
     assert traj[-1, 1, 0] > hi[0] - 1.0
+
+
+def fly_tilt_limited(
+    avoid: Avoidance,
+    pos: np.ndarray,
+    vel: np.ndarray,
+    goal: np.ndarray,
+    seconds: float,
+    cylinders: np.ndarray,
+    lag_s: float = 0.35,
+    attitude_lag_s: float = 0.15,
+) -> np.ndarray:
+    """One point mass behind a tilt-limited autopilot; returns its building clearance per step.
+
+    Like the fuzzy autopilot, each world axis saturates on its own before the total is scaled
+    to a <= g tan 30 deg: a = clip((v_ref - v) / lag_s, +-A_MAX) per axis, then |a| <= A_MAX,
+    reached through a first-order attitude lag. v_ref = vel_sp + (pos_sp - p). The decision
+    logic's command: desired_vel = sat(1.5 /s (goal - p), 18 m/s).
+    """
+    p, v = pos.astype(float).copy(), vel.astype(float).copy()
+    a = np.zeros_like(p)
+    clearance = []
+    for _ in range(round(seconds / DT_MISSION)):
+        v_des = 1.5 * (goal - p)
+        v_des *= np.minimum(1.0, 18.0 / np.linalg.norm(v_des, axis=1, keepdims=True))
+        pos_sp, vel_sp = avoid(p, v, goal, v_des)
+        for _ in range(round(DT_MISSION / DT_PHYS)):
+            a_cmd = np.clip((vel_sp + (pos_sp - p) - v) / lag_s, -A_MAX, A_MAX)
+            norm = np.linalg.norm(a_cmd, axis=1, keepdims=True)
+            a_cmd *= np.minimum(1.0, A_MAX / np.maximum(norm, 1e-12))
+            a += (a_cmd - a) * DT_PHYS / attitude_lag_s
+            v = v + a * DT_PHYS
+            p = p + v * DT_PHYS
+            clearance.append(cylinder_clearance(p, cylinders).min(axis=1))
+    return np.array(clearance)
+
+
+@pytest.mark.parametrize("sidestep", [0.5, 0.0])
+@pytest.mark.parametrize(
+    ("start", "vel", "goal"),
+    [
+        # The small end-to-end scenario at 26.5 s: a searcher at 8 m/s westward passes south of
+        # the building while its goal lies ahead to the right; turning toward it, the command's
+        # sideways part took the tilt from the braking and the UAV slid into the building.
+        ([12.66, -7.04, 14.8], [-7.78, -2.08, 0.0], [7.8, -1.4, 14.8]),
+        # The goal on the far side of the building.
+        ([12.0, -7.0, 14.8], [-8.0, 0.0, 0.0], [-8.0, -4.0, 14.8]),
+        ([12.0, -6.5, 14.8], [-8.0, 0.0, 0.0], [-6.0, -1.0, 14.8]),
+    ],
+)
+def test_passing_building_at_8_mps_keeps_clear(
+    start: list[float], vel: list[float], goal: list[float], sidestep: float
+) -> None:
+    radius = np.full(1, 0.3)
+    avoid = Avoidance(
+        CollisionWorld(SMALL_BUILDING, radius),
+        AvoidanceParams(sidestep_gain=sidestep),
+        np.full(1, 18.0),
+        radius,
+        DT_MISSION,
+    )
+    clearance = fly_tilt_limited(
+        avoid, np.array([start]), np.array([vel]), np.array([goal]), 6.0, SMALL_BUILDING
+    )
+    assert clearance.min() > radius[0], f"centre-to-surface {clearance.min():.2f} m"
