@@ -39,20 +39,26 @@ from mission.formation import (
 )
 from mission.radio import Radio
 from mission.search import (
+    CoverageGrid,
+    coverage_grid,
     coverage_path,
+    grid_cells,
+    leg_points,
+    leg_scores,
     nearest_arclength,
     path_arclength,
     path_point,
     rake_offsets,
     random_waypoints,
     spread_along_path,
+    staleness_value,
 )
 from mission.targets import TargetParams, draw_waypoints, flight_box, target_velocity
 from mission.teams import Phase, TeamInfo
 
 AvoidFn = Callable[[FloatArray, FloatArray, FloatArray, FloatArray], tuple[FloatArray, FloatArray]]
 
-SEARCH_MODES = ("coverage", "random", "rake", "lanes")
+SEARCH_MODES = ("coverage", "band", "random", "rake", "lanes")
 SEARCHER = "searcher"
 TARGET = "target"
 
@@ -90,9 +96,31 @@ class MissionConfig:
     capture_tolerance_m, capture_hold_s : float
         Capture criterion (each member within the tolerance of its slot for the hold time).
     search : str
-        ``"coverage"`` (default: random waypoints in the targets' flight box), ``"random"``
-        (the paper's random patrol over the whole arena), ``"rake"`` (a line abreast sweeping
-        lanes) or ``"lanes"`` (independent lane sweep), see :mod:`mission.search`.
+        ``"coverage"`` (default: cooperative coverage map of the targets' flight box, straight
+        legs through the stalest likely cells), ``"band"`` (random waypoints in the targets'
+        flight box), ``"random"`` (the paper's random patrol over the whole arena), ``"rake"``
+        (a line abreast sweeping lanes) or ``"lanes"`` (independent lane sweep), see
+        :mod:`mission.search`.
+    obstacles_m : ndarray, shape (b, 4), optional
+        Buildings ``[cx, cy, cz, radius]`` (ENU) [m], each from the ground to ``2 cz``: no search
+        goal (and no ``coverage`` leg) comes within ``obstacle_clearance_m`` plus the body
+        radius of one.
+    obstacle_clearance_m : float
+        See ``obstacles_m`` [m].
+    map_cell_m, map_layer_m : float or None
+        ``coverage``: horizontal and vertical cell edge (default twice the detection radius).
+    map_tau_s : float
+        ``coverage``: time for targets to wander back into a swept cell [s].
+    map_prior_weight : float
+        ``coverage``: exponent of the random-waypoint prior (0: uniform).
+    map_share_s : float
+        ``coverage``: period of the broadcast of newly swept cells and the current goal [s].
+    map_candidates : int
+        ``coverage``: goals scored per new leg (half random free cells, half the most valuable).
+    map_spread_m : float
+        ``coverage``: length scale keeping goals apart [m].
+    map_turn_s : float
+        ``coverage``: overhead counted per leg [s] (favours long legs).
     lane_spacing_m : float or None
         ``lanes``: lane and layer spacing (default twice the detection radius).
     rake_spacing_m : float or None
@@ -132,6 +160,16 @@ class MissionConfig:
     capture_tolerance_m: float = 0.3
     capture_hold_s: float = 3.0
     search: str = "coverage"
+    obstacles_m: FloatArray | None = None
+    obstacle_clearance_m: float = 2.0
+    map_cell_m: float | None = None
+    map_layer_m: float | None = None
+    map_tau_s: float = 60.0
+    map_prior_weight: float = 1.0
+    map_share_s: float = 1.0
+    map_candidates: int = 48
+    map_spread_m: float = 30.0
+    map_turn_s: float = 1.0
     lane_spacing_m: float | None = None
     rake_spacing_m: float | None = None
     sweep_half_width_m: float = 1.5
@@ -282,6 +320,19 @@ class Mission:
         self._rake_off: FloatArray = np.zeros(0)
         self._rake_s = 0.0
         self._waypoint: dict[int, FloatArray] = {}
+        # Cooperative coverage map (``coverage``): per agent, its own view.
+        self._grid: CoverageGrid | None = None
+        self._swept: dict[int, FloatArray] = {}
+        self._fresh: dict[int, dict[int, float]] = {}
+        self._shared_s: dict[int, float] = {}
+        self._leg: dict[int, FloatArray] = {}
+        self._peer_leg: dict[int, dict[int, tuple[FloatArray, FloatArray, float]]] = {}
+        self._obst = (
+            None
+            if cfg.obstacles_m is None or len(cfg.obstacles_m) == 0
+            else check_shape("obstacles_m", cfg.obstacles_m, (None, 4))
+        )
+        self._clear = cfg.obstacle_clearance_m + float(np.max(cfg.body_radius_m, initial=0.0))
         self._twp: FloatArray = np.zeros((len(self.targets), 3))
         self._carrot: FloatArray | None = None
 
@@ -319,6 +370,8 @@ class Mission:
             if self._mode.get(receiver) is not None and self._alive[receiver]:
                 self._handle(t_s, receiver, msg, pos)
         self._observe(t_s, pos, vel)
+        if self._grid is not None:
+            self._map_step(t_s, pos)
         for leader in sorted(self._lead):
             if leader in self._lead:
                 self._lead_step(t_s, leader, pos)
@@ -407,8 +460,8 @@ class Mission:
         return lo, np.maximum(hi, lo)
 
     def _waypoint_box(self) -> tuple[FloatArray, FloatArray]:
-        """``coverage``: where the targets fly; ``random``: the whole arena (2 m margin)."""
-        if self.cfg.search == "coverage":
+        """``band``: where the targets fly; ``random``: the whole arena (2 m margin)."""
+        if self.cfg.search in ("coverage", "band"):
             return self._search_box()
         lo, hi = self._lo + 2.0, self._hi - 2.0
         lo[2] = self._lo[2] + max(2.0, self.cfg.ground_clearance_m)
@@ -424,10 +477,20 @@ class Mission:
             self._path_s = path_arclength(self._path)
             start = spread_along_path(pos[ids], self._path, self._path_s)
             self._progress = {i: float(s) for i, s in zip(ids, start, strict=True)}
-        elif self.cfg.search in ("coverage", "random"):
+        elif self.cfg.search in ("band", "random"):
             lo, hi = self._waypoint_box()
-            wps = random_waypoints(len(ids), lo, hi, self._rng)
+            wps = random_waypoints(len(ids), lo, hi, self._rng, self._obst, self._clear)
             self._waypoint = {i: wps[k] for k, i in enumerate(ids)}
+        elif self.cfg.search == "coverage":
+            cell = self.cfg.map_cell_m or 2.0 * self.cfg.detection_radius_m
+            self._grid = coverage_grid(lo, hi, cell, self.cfg.map_layer_m, self._obst,
+                                       self._clear, self.cfg.map_prior_weight)  # fmt: skip
+            m = self._grid.centres.shape[0]
+            for i in ids:
+                self._swept[i] = np.full(m, -np.inf)
+                self._fresh[i] = {}
+                self._shared_s[i] = -np.inf
+                self._peer_leg[i] = {}
         q = len(self.targets)
         if q:
             self._twp = np.stack(
@@ -486,6 +549,9 @@ class Mission:
 
     def _handle(self, t_s: float, i: int, msg: dict[str, Any], pos: FloatArray) -> None:
         kind = msg["type"]
+        if kind == "sweep":
+            self._on_sweep(i, msg)
+            return
         j = int(msg["target"])
         src = int(msg["src"])
         if kind in ("info", "track"):
@@ -765,6 +831,7 @@ class Mission:
     def _to_search(self, t_s: float, i: int, kind: str) -> None:
         mem = self._member.pop(i, None)
         self._mode[i] = "search"
+        self._leg.pop(i, None)
         if mem is not None:
             self._log(t_s, kind, uav=i, target=mem.target, leader=mem.leader)
 
@@ -775,6 +842,7 @@ class Mission:
                 self._send(t_s, i, u, type="release", target=lead.target)
         self._known_leader[i].pop(lead.target, None)
         self._mode[i] = "search"
+        self._leg.pop(i, None)
         self._log(t_s, reason, uav=i, target=lead.target)
 
     def _on_silent(self, t_s: float, i: int, pos: FloatArray) -> None:
@@ -872,6 +940,8 @@ class Mission:
         p = pos[ids]
         if cfg.search == "rake":
             return self._rake_setpoints(ids, dt, p, speed)
+        if cfg.search == "coverage":
+            return self._coverage_setpoints(ids, p, speed)
         if cfg.search == "lanes":
             s = np.array([self._progress[i] for i in ids])
             here, _ = path_point(self._path, self._path_s, s)
@@ -885,11 +955,84 @@ class Mission:
         goal = np.stack([self._waypoint[i] for i in ids])
         arrived = np.linalg.norm(goal - p, axis=1) <= max(2.0, 0.15 * float(speed.max()))
         for k in np.flatnonzero(arrived):
-            self._waypoint[ids[k]] = random_waypoints(1, lo, hi, self._rng)[0]
+            self._waypoint[ids[k]] = random_waypoints(
+                1, lo, hi, self._rng, self._obst, self._clear
+            )[0]
         goal = np.stack([self._waypoint[i] for i in ids])
         to = goal - p
         dist = np.linalg.norm(to, axis=1, keepdims=True)
         return goal, to / np.maximum(dist, 1e-9) * speed[:, None]
+
+    def _coverage_setpoints(
+        self, ids: list[int], p: FloatArray, speed: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        t_s = self._t_prev or 0.0
+        goal = np.stack([self._leg.get(i, np.full(3, np.nan)) for i in ids])
+        near = np.linalg.norm(goal - p, axis=1) <= np.maximum(2.0, 0.15 * speed)
+        for k in np.flatnonzero(near | np.isnan(goal[:, 0])):
+            i = ids[k]
+            self._leg[i] = goal[k] = self._plan_leg(t_s, i, p[k], float(speed[k]))
+        to = goal - p
+        dist = np.linalg.norm(to, axis=1, keepdims=True)
+        return goal, to / np.maximum(dist, 1e-9) * speed[:, None]
+
+    def _plan_leg(self, t_s: float, i: int, here: FloatArray, speed: float) -> FloatArray:
+        """Searcher ``i``'s next goal from its own map and the legs its peers announced."""
+        grid = self._grid
+        assert grid is not None
+        cfg = self.cfg
+        value = staleness_value(grid, self._swept[i], t_s, cfg.map_tau_s)
+        others = []
+        step = 0.5 * float(grid.size.min())
+        for u, (start, goal, t_sent) in self._peer_leg[i].items():
+            if t_s - t_sent > 3.0 * cfg.map_share_s or not self._alive[u]:
+                continue
+            cells = grid_cells(grid, leg_points(start, goal[None, :], step)[0])
+            value[cells[cells >= 0]] = 0.0  # claimed: the peer sweeps them next
+            others.append(goal)
+        free = np.flatnonzero(grid.free)
+        half = max(1, int(cfg.map_candidates) // 2)
+        rand = self._rng.choice(free, size=min(half, free.size), replace=False)
+        best = np.argpartition(-value, min(half, value.size - 1))[:half]
+        cand = np.unique(np.concatenate([rand, best]))
+        cand = cand[grid.free[cand]]
+        score = leg_scores(grid, value, here, grid.centres[cand], speed,
+                           np.array(others).reshape(-1, 3), cfg.map_spread_m, cfg.map_turn_s,
+                           self._obst, self._clear)  # fmt: skip
+        return np.asarray(grid.centres[cand[int(np.argmax(score))]].copy(), dtype=np.float64)
+
+    def _map_step(self, t_s: float, pos: FloatArray) -> None:
+        """Every searcher stamps the cell it is in; each share period it broadcasts the news."""
+        grid = self._grid
+        assert grid is not None
+        cells = grid_cells(grid, pos[self.searchers])
+        for i, c in zip(self.searchers.tolist(), cells.tolist(), strict=True):
+            if not self._alive[i]:
+                continue
+            if c >= 0:
+                self._swept[i][c] = t_s
+                self._fresh[i][c] = t_s
+            if t_s - self._shared_s[i] >= self.cfg.map_share_s:
+                fresh = self._fresh[i]
+                goal = self._leg.get(i) if self._mode.get(i) == "search" else None
+                self._send(t_s, i, None, type="sweep",
+                           cells=np.fromiter(fresh.keys(), dtype=np.int64, count=len(fresh)),
+                           times=np.fromiter(fresh.values(), dtype=np.float64, count=len(fresh)),
+                           start=pos[i].copy(), goal=None if goal is None else goal.copy(),
+                           t_sent=t_s)  # fmt: skip
+                self._fresh[i] = {}
+                self._shared_s[i] = t_s
+
+    def _on_sweep(self, i: int, msg: dict[str, Any]) -> None:
+        if i not in self._swept:
+            return
+        cells, times = msg["cells"], msg["times"]
+        self._swept[i][cells] = np.maximum(self._swept[i][cells], times)
+        src = int(msg["src"])
+        if msg["goal"] is None:
+            self._peer_leg[i].pop(src, None)
+        else:
+            self._peer_leg[i][src] = (msg["start"], msg["goal"], float(msg["t_sent"]))
 
     def _rake_setpoints(
         self, ids: list[int], dt: float, p: FloatArray, speed: FloatArray

@@ -29,6 +29,8 @@ searcher advances along the path only while it is within ``catch_m`` of its path
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
@@ -185,9 +187,263 @@ def turn_towards(current: FloatArray, desired: FloatArray, max_angle_rad: float)
 
 
 def random_waypoints(
-    count: int, box_min_enu_m: FloatArray, box_max_enu_m: FloatArray, rng: np.random.Generator
+    count: int,
+    box_min_enu_m: FloatArray,
+    box_max_enu_m: FloatArray,
+    rng: np.random.Generator,
+    cylinders: FloatArray | None = None,
+    clearance_m: float = 0.0,
 ) -> FloatArray:
-    """``count`` waypoints uniform in the search box, shape (count, 3) [m]."""
+    """``count`` waypoints uniform in the search box, shape (count, 3) [m].
+
+    With ``cylinders`` (buildings ``[cx, cy, cz, radius]``, see :func:`outside_cylinders`), a
+    waypoint inside a building (plus ``clearance_m``) is drawn again (at most 100 times).
+    """
     lo = check_shape("box_min_enu_m", box_min_enu_m, (3,))
     hi = check_shape("box_max_enu_m", box_max_enu_m, (3,))
-    return np.asarray(rng.uniform(lo, hi, size=(count, 3)), dtype=np.float64)
+    out = np.asarray(rng.uniform(lo, hi, size=(count, 3)), dtype=np.float64)
+    for _ in range(100):
+        bad = ~outside_cylinders(out, cylinders, clearance_m)
+        if not bad.any():
+            break
+        out[bad] = rng.uniform(lo, hi, size=(int(bad.sum()), 3))
+    return out
+
+
+# ---------------------------------------------------------------------- cooperative coverage map
+
+
+@dataclass(frozen=True)
+class CoverageGrid:
+    """Cells of the search box (the targets' altitude band), flat ``(ix * ny + iy) * nz + iz``.
+
+    Attributes
+    ----------
+    lo : ndarray, shape (3,)
+        Lower corner of the box (ENU) [m].
+    size : ndarray, shape (3,)
+        Cell edge lengths [m].
+    shape : tuple of int
+        Cells along X, Y, Z.
+    centres : ndarray, shape (m, 3)
+        Cell centres (ENU) [m].
+    prior : ndarray, shape (m,)
+        Relative target density per cell (mean 1 over the free cells).
+    free : ndarray of bool, shape (m,)
+        Cell centre clear of every building (by the clearance): only free cells are goals.
+    """
+
+    lo: FloatArray
+    size: FloatArray
+    shape: tuple[int, int, int]
+    centres: FloatArray
+    prior: FloatArray
+    free: np.ndarray
+
+
+def outside_cylinders(
+    points_enu: FloatArray, cylinders: FloatArray | None, clearance_m: float = 0.0
+) -> np.ndarray:
+    """Whether each point is clear of every building by ``clearance_m``.
+
+    Parameters
+    ----------
+    points_enu : ndarray, shape (k, 3)
+        Points (ENU) [m].
+    cylinders : ndarray, shape (b, 4) or None
+        Buildings ``[cx, cy, cz, radius]`` [m], each standing from z = 0 to ``2 cz``.
+    clearance_m : float
+        Extra distance added to every radius and height [m].
+
+    Returns
+    -------
+    ndarray of bool, shape (k,)
+    """
+    p = check_shape("points_enu", points_enu, (None, 3))
+    if cylinders is None or len(cylinders) == 0:
+        return np.ones(p.shape[0], dtype=bool)
+    c = check_shape("cylinders", cylinders, (None, 4))
+    horiz = np.linalg.norm(p[:, None, :2] - c[None, :, :2], axis=2)
+    inside = (horiz < c[None, :, 3] + clearance_m) & (
+        p[:, None, 2] < 2.0 * c[None, :, 2] + clearance_m
+    )
+    return np.asarray(~inside.any(axis=1))
+
+
+def waypoint_density(u: FloatArray) -> FloatArray:
+    """Stationary density of 1-D random-waypoint motion on [0, 1]: ``6 u (1 - u)``, shape of u."""
+    v = np.clip(np.asarray(u, dtype=np.float64), 0.0, 1.0)
+    return np.asarray(6.0 * v * (1.0 - v), dtype=np.float64)
+
+
+def coverage_grid(
+    box_min_enu_m: FloatArray,
+    box_max_enu_m: FloatArray,
+    cell_m: float,
+    layer_m: float | None = None,
+    cylinders: FloatArray | None = None,
+    clearance_m: float = 0.0,
+    prior_weight: float = 1.0,
+) -> CoverageGrid:
+    """Split the search box into cells and weight them by where the targets are likely to be.
+
+    Parameters
+    ----------
+    box_min_enu_m, box_max_enu_m : ndarray, shape (3,)
+        Search box corners (ENU) [m].
+    cell_m : float
+        Horizontal cell edge, at most [m] (cells are evenly spread over the box).
+    layer_m : float, optional
+        Vertical cell edge, at most [m] (default ``cell_m``).
+    cylinders : ndarray, shape (b, 4), optional
+        Buildings ``[cx, cy, cz, radius]`` [m]; cells whose centre is within a building (plus
+        ``clearance_m``) are not free.
+    clearance_m : float
+        Clearance to the buildings [m].
+    prior_weight : float
+        Exponent w of the prior ``prod_axes (6 u (1 - u))^w`` (u the cell centre's relative
+        position in the box): targets that wander between uniform random waypoints are found
+        more often near the middle of the box. 0 gives a uniform prior.
+
+    Returns
+    -------
+    CoverageGrid
+    """
+    lo = check_shape("box_min_enu_m", box_min_enu_m, (3,))
+    hi = check_shape("box_max_enu_m", box_max_enu_m, (3,))
+    edge = np.array([cell_m, cell_m, layer_m or cell_m], dtype=np.float64)
+    span = np.maximum(hi - lo, 1e-9)
+    counts = np.maximum(1, np.ceil(span / edge - 1e-9)).astype(int)
+    size = span / counts
+    axes = [lo[a] + (np.arange(counts[a]) + 0.5) * size[a] for a in range(3)]
+    gx, gy, gz = np.meshgrid(*axes, indexing="ij")
+    centres = np.stack([gx.ravel(), gy.ravel(), gz.ravel()], axis=1)
+    u = (centres - lo) / span
+    prior = np.prod(np.maximum(waypoint_density(u), 1e-3) ** float(prior_weight), axis=1)
+    free = outside_cylinders(centres, cylinders, clearance_m)
+    if not free.any():
+        raise ValueError("coverage_grid: every cell is inside a building")
+    prior = prior / prior[free].mean()
+    return CoverageGrid(lo, size, (int(counts[0]), int(counts[1]), int(counts[2])), centres,
+                        np.asarray(prior, dtype=np.float64), free)  # fmt: skip
+
+
+def grid_cells(grid: CoverageGrid, points_enu: FloatArray) -> np.ndarray:
+    """Flat cell index of each point, shape (k,) int; -1 for a point outside the box."""
+    p = check_shape("points_enu", points_enu, (None, 3))
+    ijk = np.floor((p - grid.lo) / grid.size).astype(int)
+    dims = np.array(grid.shape)
+    ok = np.all((ijk >= 0) & (ijk < dims), axis=1)
+    flat = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+    return np.where(ok, flat, -1)
+
+
+def staleness_value(
+    grid: CoverageGrid, last_swept_s: FloatArray, t_s: float, tau_s: float
+) -> FloatArray:
+    """Expected worth of sweeping each cell now, shape (m,).
+
+    ``prior (1 - exp(-(t - t_swept) / tau))``: a swept cell is empty of targets, and targets
+    wander back in over about ``tau`` (a cell never swept has ``t_swept = -inf``: worth its
+    prior). Cells that are not free are worth 0.
+    """
+    last = check_shape("last_swept_s", last_swept_s, (grid.centres.shape[0],))
+    age = np.maximum(t_s - last, 0.0)
+    v = grid.prior * -np.expm1(-age / max(tau_s, 1e-9))
+    return np.asarray(np.where(grid.free, v, 0.0), dtype=np.float64)
+
+
+def leg_points(start_enu: FloatArray, goals_enu: FloatArray, step_m: float) -> FloatArray:
+    """Points every ``step_m`` along each straight leg start -> goal, shape (k, s, 3).
+
+    Every leg gets the same number s of points (the longest leg's count), spread evenly over its
+    own length; the first is one step along, the last is the goal.
+    """
+    a = check_shape("start_enu", start_enu, (3,))
+    g = check_shape("goals_enu", goals_enu, (None, 3))
+    length = np.linalg.norm(g - a, axis=1)
+    count = max(1, int(np.ceil(float(length.max(initial=0.0)) / step_m)))
+    frac = np.arange(1, count + 1) / count
+    return np.asarray(a + frac[None, :, None] * (g - a)[:, None, :], dtype=np.float64)
+
+
+def leg_scores(
+    grid: CoverageGrid,
+    value: FloatArray,
+    start_enu: FloatArray,
+    goals_enu: FloatArray,
+    speed_mps: float,
+    other_goals_enu: FloatArray | None = None,
+    spread_m: float = 30.0,
+    turn_s: float = 1.0,
+    cylinders: FloatArray | None = None,
+    clearance_m: float = 0.0,
+) -> FloatArray:
+    """Worth per second of flying each straight leg ``start -> goal`` at ``speed_mps``.
+
+    ``score = S / (L / v + turn_s) * prod_o (1 - exp(-|g - g_o|^2 / (2 spread^2)))``: S is the
+    value (:func:`staleness_value`) of the cells the leg passes, summed along it per cell
+    crossed (so a long leg through stale cells scores high, one through cells just swept low),
+    ``turn_s`` the time lost at each turn, and the product keeps a goal away from the other
+    searchers' goals. A leg that passes through a building (by the clearance) scores -inf.
+
+    Parameters
+    ----------
+    grid : CoverageGrid
+    value : ndarray, shape (m,)
+        Worth of each cell.
+    start_enu : ndarray, shape (3,)
+        Where the leg starts [m].
+    goals_enu : ndarray, shape (k, 3)
+        Candidate goals [m].
+    speed_mps : float
+        Sweep speed [m/s].
+    other_goals_enu : ndarray, shape (p, 3), optional
+        The other searchers' goals [m].
+    spread_m : float
+        Length scale of the spread factor [m].
+    turn_s : float
+        Overhead per leg [s].
+    cylinders : ndarray, shape (b, 4), optional
+        Buildings, see :func:`outside_cylinders`.
+    clearance_m : float
+        Clearance to the buildings [m].
+
+    Returns
+    -------
+    ndarray, shape (k,)
+    """
+    vals = check_shape("value", value, (grid.centres.shape[0],))
+    a = check_shape("start_enu", start_enu, (3,))
+    g = check_shape("goals_enu", goals_enu, (None, 3))
+    k = g.shape[0]
+    if k == 0:
+        return np.zeros(0)
+    step = 0.5 * float(grid.size.min())
+    pts = leg_points(a, g, step)
+    s = pts.shape[1]
+    cells = grid_cells(grid, pts.reshape(-1, 3)).reshape(k, s)
+    # Count each cell once per leg: a sample in the same cell as the previous one adds nothing.
+    new = np.ones((k, s), dtype=bool)
+    new[:, 1:] = cells[:, 1:] != cells[:, :-1]
+    worth = np.where((cells >= 0) & new, vals[np.maximum(cells, 0)], 0.0).sum(axis=1)
+    length = np.linalg.norm(g - a, axis=1)
+    score = worth / (length / max(speed_mps, 1e-9) + turn_s)
+    if other_goals_enu is not None and len(other_goals_enu):
+        o = check_shape("other_goals_enu", other_goals_enu, (None, 3))
+        d2 = np.sum((g[:, None, :] - o[None, :, :]) ** 2, axis=2)
+        score = score * np.prod(-np.expm1(-d2 / (2.0 * spread_m**2)), axis=1)
+    if cylinders is not None and len(cylinders):
+        clear = outside_cylinders(pts.reshape(-1, 3), cylinders, clearance_m).reshape(k, s)
+        score = np.where(clear.all(axis=1), score, -np.inf)
+    return np.asarray(score, dtype=np.float64)
+
+
+def mark_swept(
+    grid: CoverageGrid, last_swept_s: FloatArray, points_enu: FloatArray, t_s: float
+) -> np.ndarray:
+    """Stamp the cells containing ``points_enu`` with ``t_s`` in place; the cells stamped, (c,)."""
+    cells = grid_cells(grid, points_enu)
+    cells = np.unique(cells[cells >= 0])
+    last_swept_s[cells] = np.maximum(last_swept_s[cells], t_s)
+    return cells

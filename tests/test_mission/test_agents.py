@@ -5,6 +5,7 @@ import pytest
 
 from mission.agents import Mission, MissionConfig
 from mission.fleet import zeros
+from mission.search import grid_cells, outside_cylinders
 from mission.teams import Phase
 
 LO, HI = np.array([-10.0, -10.0, 0.0]), np.array([210.0, 210.0, 90.0])
@@ -287,3 +288,97 @@ def test_table_iv_captures_and_parks_both_targets():
         assert np.linalg.norm(x[team.target, 0:3] - team.spot_enu) < 1.0
     a, b = (team.spot_enu for team in teams)
     assert np.linalg.norm(a - b) >= 2 * 3.0 + 2.0
+
+
+# ---------------------------------------------------------------------- cooperative coverage map
+
+TOWERS = np.array([[60.0, 60.0, 15.0, 8.0], [140.0, 100.0, 30.0, 10.0]])
+CLUSTER = [(100.0, 100.0, 20.0), (102.0, 100.0, 20.0), (100.0, 102.0, 20.0), (98.0, 100.0, 20.0)]
+
+
+def _sweep(seed=0, t_end=60.0, **kw):
+    cfg, x = make(CLUSTER, [], obstacles_m=TOWERS, **kw)
+    m = Mission(cfg, np.random.default_rng(seed))
+    goals, trace = [], []
+    t = 0.0
+    while t < t_end:
+        sp = m.tick(t, x)
+        goals += [g.copy() for g in m._leg.values()]
+        trace.append(x[:, 0:3].copy())
+        step(cfg, x, sp, cfg.dt_s)
+        t += cfg.dt_s
+    return m, np.array(goals), np.array(trace)
+
+
+def test_coverage_marks_the_cells_each_searcher_flew_through():
+    m, _, trace = _sweep(t_end=20.0, radio_loss=1.0)  # nothing shared: own sweeps only
+    grid = m._grid
+    for k, i in enumerate(m.searchers):
+        own = set(grid_cells(grid, trace[:, k]).tolist()) - {-1}
+        stamped = set(np.flatnonzero(np.isfinite(m._swept[int(i)])).tolist())
+        assert own == stamped and len(own) > 20
+    # The last cell each searcher was in carries (about) the latest time.
+    assert max(m._swept[0]) == pytest.approx(20.0 - 0.05, abs=0.06)
+
+
+def test_coverage_goals_stay_in_the_target_band_and_clear_of_buildings():
+    m, goals, _ = _sweep(t_end=120.0)
+    lo, hi = m._search_box()
+    assert len(goals) > 100
+    assert np.all(goals >= lo) and np.all(goals <= hi)
+    assert hi[2] <= 40.0 and lo[2] >= 4.0
+    assert np.all(outside_cylinders(goals, TOWERS, 2.3))
+
+
+@pytest.mark.parametrize("mode", ["band", "random"])
+def test_waypoint_goals_stay_clear_of_buildings(mode):
+    cfg, x = make(CLUSTER, [], obstacles_m=TOWERS, search=mode)
+    m = Mission(cfg, np.random.default_rng(1))
+    goals = []
+    for k in range(2000):
+        step(cfg, x, m.tick(k * cfg.dt_s, x), cfg.dt_s)
+        goals += [g.copy() for g in m._waypoint.values()]
+    goals = np.unique(np.array(goals), axis=0)
+    assert len(goals) > 20 and np.all(outside_cylinders(goals, TOWERS, 2.3))
+    assert np.all(goals >= cfg.arena_min_enu_m) and np.all(goals <= cfg.arena_max_enu_m)
+
+
+def test_sharing_the_map_over_the_radio_reduces_overlap():
+    def overlap(loss):
+        m, _, trace = _sweep(t_end=90.0, radio_loss=loss)
+        per = [set(grid_cells(m._grid, trace[:, k]).tolist()) - {-1} for k in range(4)]
+        total = sum(len(c) for c in per)
+        return 1.0 - len(set().union(*per)) / total, m
+
+    shared, m_shared = overlap(0.0)
+    alone, m_alone = overlap(1.0)
+    assert shared < 0.5 * alone, (shared, alone)
+    # Each agent's map holds its peers' cells only when the radio delivered them.
+    known = [np.isfinite(m_alone._swept[i]).sum() for i in range(4)]
+    assert all(np.isfinite(m_shared._swept[i]).sum() > 2 * max(known) for i in range(4))
+
+
+def test_coverage_search_is_deterministic_for_a_seed():
+    _, ga, ta = _sweep(seed=3, t_end=30.0)
+    _, gb, tb = _sweep(seed=3, t_end=30.0)
+    _, _, tc = _sweep(seed=4, t_end=30.0)
+    np.testing.assert_array_equal(ta, tb)
+    np.testing.assert_array_equal(ga, gb)
+    assert not np.array_equal(tc, ta)
+
+
+def test_spare_searchers_go_back_to_searching_at_once():
+    # Six searchers around one target: the leader takes the three cheapest; the other two
+    # bid, are not needed and keep sweeping: they head away from the target.
+    near = [(100.0 + dx, 100.0 + dy, 20.0) for dx, dy in
+            ((2.5, 0), (-5, 0), (0, 5), (0, -5), (9, 0), (-9, 0))]  # fmt: skip
+    cfg, x = make(near, [(100.0, 100.0, 20.0)])
+    m = Mission(cfg, np.random.default_rng(0))
+    events, _ = run(m, cfg, x, 3.0, until=lambda ev: first(ev, "team_complete") is not None)
+    done = first(events, "team_complete")
+    assert done is not None
+    spare = [i for i in range(6) if i not in done["members"]]
+    assert len(spare) == 2 and all(m._mode[i] == "search" for i in spare)
+    d0 = np.linalg.norm(x[spare, 0:3] - x[6, 0:3], axis=1)
+    run(m, cfg, x, done["t_s"] + 2.0, t0=done["t_s"] + cfg.dt_s)
+    assert np.all(np.linalg.norm(x[spare, 0:3] - x[6, 0:3], axis=1) > d0 + 10.0)

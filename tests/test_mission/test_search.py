@@ -4,13 +4,19 @@ import numpy as np
 import pytest
 
 from mission.search import (
+    coverage_grid,
     coverage_path,
+    grid_cells,
+    leg_points,
+    leg_scores,
     nearest_arclength,
+    outside_cylinders,
     path_arclength,
     path_point,
     rake_offsets,
     random_waypoints,
     spread_along_path,
+    staleness_value,
 )
 from mission.targets import flee_velocity
 
@@ -84,3 +90,72 @@ def test_random_waypoints_in_box_and_seeded():
     b = random_waypoints(500, LO, HI, np.random.default_rng(5))
     np.testing.assert_array_equal(a, b)
     assert np.all(a >= LO) and np.all(a <= HI)
+
+
+# ---------------------------------------------------------------------- cooperative coverage map
+
+BOX_LO, BOX_HI = np.array([0.0, 0.0, 4.0]), np.array([60.0, 48.0, 40.0])
+TOWER = np.array([[30.0, 24.0, 10.0, 5.0]])  # from the ground to 20 m
+
+
+def test_coverage_grid_cells_fill_the_box_and_skip_buildings():
+    g = coverage_grid(BOX_LO, BOX_HI, 6.0, 6.0, TOWER, clearance_m=1.0)
+    assert g.shape == (10, 8, 6)
+    assert np.all(g.size <= 6.0 + 1e-9)
+    assert np.all(g.centres >= BOX_LO) and np.all(g.centres <= BOX_HI)
+    np.testing.assert_array_equal(grid_cells(g, g.centres), np.arange(g.centres.shape[0]))
+    assert grid_cells(g, np.array([[-1.0, 5.0, 10.0], [5.0, 5.0, 41.0]])).tolist() == [-1, -1]
+    inside = (np.linalg.norm(g.centres[:, :2] - [30.0, 24.0], axis=1) < 6.0) & (
+        g.centres[:, 2] < 21.0
+    )
+    assert inside.any()
+    np.testing.assert_array_equal(g.free, ~inside)
+    # The random-waypoint prior: mean 1 over free cells, highest in the middle of the box.
+    assert g.prior[g.free].mean() == pytest.approx(1.0)
+    mid = grid_cells(g, np.array([[27.0, 27.0, 22.0]]))[0]
+    corner = grid_cells(g, np.array([[1.0, 1.0, 5.0]]))[0]
+    assert g.prior[mid] > 5.0 * g.prior[corner]
+    flat = coverage_grid(BOX_LO, BOX_HI, 6.0, prior_weight=0.0)
+    np.testing.assert_allclose(flat.prior, 1.0)
+
+
+def test_staleness_value_is_zero_just_swept_and_recovers_to_the_prior():
+    g = coverage_grid(BOX_LO, BOX_HI, 6.0)
+    last = np.full(g.centres.shape[0], -np.inf)
+    last[:5] = [100.0, 90.0, 40.0, 0.0, -1e9]
+    v = staleness_value(g, last, 100.0, 60.0)
+    assert v[0] == 0.0
+    assert 0.0 < v[1] < v[2] < v[3] < g.prior[3]
+    np.testing.assert_allclose(v[4:], g.prior[4:])
+
+
+def test_leg_scores_prefer_stale_cells_avoid_buildings_and_other_goals():
+    g = coverage_grid(BOX_LO, BOX_HI, 6.0, 6.0, prior_weight=0.0)
+    last = np.full(g.centres.shape[0], -np.inf)
+    start = np.array([3.0, 3.0, 7.0])
+    swept_leg = np.array([57.0, 3.0, 7.0])
+    stale_leg = np.array([3.0, 45.0, 7.0])  # a little shorter, so compare per second
+    mark = leg_points(start, swept_leg[None, :], 1.0)[0]
+    last[grid_cells(g, mark)] = 99.0
+    v = staleness_value(g, last, 100.0, 60.0)
+    a, b = leg_scores(g, v, start, np.stack([swept_leg, stale_leg]), 18.0)
+    assert b > 5.0 * a
+    # Through the tower: -inf; beside it: finite.
+    through = leg_scores(g, v, np.array([3.0, 24.0, 10.0]), np.array([[57.0, 24.0, 10.0]]),
+                         18.0, cylinders=TOWER, clearance_m=1.0)  # fmt: skip
+    beside = leg_scores(g, v, np.array([3.0, 14.0, 10.0]), np.array([[57.0, 14.0, 10.0]]),
+                        18.0, cylinders=TOWER, clearance_m=1.0)  # fmt: skip
+    assert through[0] == -np.inf and np.isfinite(beside[0]) and beside[0] > 0.0
+    # A goal next to another searcher's goal loses against the same leg without it.
+    alone, crowded = (
+        leg_scores(g, v, start, stale_leg[None, :], 18.0, other, 20.0)[0]
+        for other in (None, stale_leg[None, :] + 2.0)
+    )
+    assert crowded < 0.05 * alone
+
+
+def test_random_waypoints_avoid_buildings():
+    box_lo, box_hi = np.array([20.0, 14.0, 4.0]), np.array([40.0, 34.0, 18.0])  # mostly tower
+    wp = random_waypoints(300, box_lo, box_hi, np.random.default_rng(2), TOWER, 1.0)
+    assert np.all(outside_cylinders(wp, TOWER, 1.0))
+    assert np.all(wp >= box_lo) and np.all(wp <= box_hi)
