@@ -48,6 +48,11 @@ vehicle's centre), rho0 = 1.2 m fixed, k_rep = 30, n = 2, unsaturated distance f
 - Before the constraints the command is slew-limited (``command_accel_mps2``) from the last command
   of a vehicle already under avoidance (from its measured velocity on its first tick), so that APF
   swings become ramps the autopilot can follow. The braking constraints are not slew-limited.
+- Braking before turning (``brake_priority``): after the projections, the part of the command's
+  deviation from the measured velocity that is tangential to an obstacle is capped at
+  sqrt(1 - s^2)/s times its braking part, s = a_req/a_max the share of the acceleration the
+  measured closing speed needs (a_req = w^2 / (2 (rho - w tau))); a tilt-limited autopilot
+  then spends its tilt on braking, not on turning. A last pure projection follows.
 - The distance factor is capped at ``distance_factor_cap_m`` so that a goal 100 m away does not
   make the repulsion 10^4 times stronger than next to the goal.
 """
