@@ -138,7 +138,8 @@ class EndpointStats:
 
     packets_in: int = 0
     packets_out: int = 0
-    junk: int = 0  # undecodable bytes (bad CRC, bad length, unknown framing)
+    junk: int = 0  # datagrams holding undecodable bytes (bad CRC or length, unknown id)
+    other_target: int = 0  # valid packets addressed to another system (ignored)
     rejected_unsigned: int = 0  # commanding packets dropped by signing (unsigned or bad signature)
     rejected_setpoints: int = 0  # NaN in an enabled field, unsupported mask or frame
     commands: int = 0
@@ -295,6 +296,10 @@ class MavlinkVehicle:
             self.behaviour = Behaviour.OFFBOARD
         self.barriers_received: list[int] = []
         self.peer_sysid: int | None = None
+        # True when the last datagram given to receive_bytes held a packet for this vehicle
+        # (its system id or broadcast; signed with the key when signing is on): only such a
+        # sender may become the address telemetry goes to
+        self.addressed = False
         self.params = _Params(self._default_params(max_speed_mps))
         self.pending_statustext: list[str] = []
         self.on_tick_hook: Callable[[int], None] | None = None
@@ -388,17 +393,22 @@ class MavlinkVehicle:
         everything else, and every packet when signing is on, goes through pymavlink.
         """
         self._now_us = now_us
+        self.addressed = False
+        junk_before = self.stats.junk
         parts = None if self._signed else split_v2(data, _FAST_IN)
         if parts is None:
-            return self._receive_pymavlink(data, now_us)
-        accepted: list[bytes] = []
-        for part in parts:
-            if isinstance(part, RawPacket):
-                self.stats.packets_in += 1
-                accepted.append(part.packet)
-                self._handle_raw(part, now_us)
-            else:
-                accepted.extend(self._receive_pymavlink(part, now_us))
+            accepted = self._receive_pymavlink(data, now_us)
+        else:
+            accepted = []
+            for part in parts:
+                if isinstance(part, RawPacket):
+                    self.stats.packets_in += 1
+                    accepted.append(part.packet)
+                    self._handle_raw(part, now_us)
+                else:
+                    accepted.extend(self._receive_pymavlink(part, now_us))
+        # junk is counted per datagram, so the count never exceeds what was sent
+        self.stats.junk = min(self.stats.junk, junk_before + 1)
         return accepted
 
     def _receive_pymavlink(self, data: bytes, now_us: int) -> list[bytes]:
@@ -409,9 +419,13 @@ class MavlinkVehicle:
             return []
         accepted: list[bytes] = []
         for msg in msgs:
-            if msg.get_type() == "BAD_DATA":
+            kind = msg.get_type()
+            if kind == "BAD_DATA":
                 if "signature" not in str(getattr(msg, "reason", "")):
                     self.stats.junk += 1
+                continue
+            if kind.startswith("UNKNOWN_"):  # an id we do not know: its CRC cannot be checked
+                self.stats.junk += 1
                 continue
             self.stats.packets_in += 1
             accepted.append(bytes(msg.get_msgbuf()))
@@ -427,9 +441,12 @@ class MavlinkVehicle:
         if p.msg_id == _NVI.msg_id:  # (time_boot_ms, value, name)
             if v[2].rstrip(b"\x00") == _BARRIER_BYTES:
                 self.barriers_received.append(int(v[1]))
+                self.addressed = True
             return
         if v[13] not in (0, self.sysid):  # target_system
+            self.stats.other_target += 1
             return
+        self.addressed = True
         self._setpoint_fields(v[12], v[15], v[1:4], v[4:7], v[7:10], v[10], now_us)
 
     # ----------------------------------------------------------------- message handling
@@ -439,7 +456,10 @@ class MavlinkVehicle:
         kind = msg.get_type()
         target = getattr(msg, "target_system", None)
         if target not in (None, 0, self.sysid):
+            self.stats.other_target += 1
             return
+        if not self._signed or msg.get_signed():
+            self.addressed = True
         if kind == "HEARTBEAT":
             self.peer_sysid = msg.get_srcSystem()
         elif kind == "NAMED_VALUE_INT" and msg.name.rstrip("\x00") == BARRIER_NAME:

@@ -98,7 +98,7 @@ class _Fault:
 
 @dataclass
 class _Inbox:
-    datagrams: list[bytes] = field(default_factory=list)
+    datagrams: list[tuple[bytes, tuple[str, int]]] = field(default_factory=list)
     barrier_seen: bool = False
 
 
@@ -322,10 +322,10 @@ class Simulator:
                 j = missing[i]
                 self._take(j, sockets[j].recv_all())
 
-    def _take(self, i: int, datagrams: list[bytes]) -> None:
+    def _take(self, i: int, datagrams: list[tuple[bytes, tuple[str, int]]]) -> None:
         box = self._inbox[i]
-        for d in datagrams:
-            box.datagrams.append(d)
+        for d, addr in datagrams:
+            box.datagrams.append((d, addr))
             if is_barrier(d):
                 box.barrier_seen = True
 
@@ -334,19 +334,24 @@ class Simulator:
         for i in self._order:
             box = self._inbox[i]
             ep = self.endpoints[i]
-            for d in box.datagrams:
+            sock = self._sockets[i]
+            for d, addr in box.datagrams:
                 if self._faults[i].silent and not is_barrier(d):
                     continue
                 for pkt in ep.receive_bytes(d, now):
                     if self._tlog is not None:
                         self._tlog.write(now, pkt)
+                if ep.addressed and addr != sock.remote:
+                    sock.learn(addr)
             box.datagrams.clear()
             box.barrier_seen = False
             g = self._gcs[i]
             if g is not None:
-                for d in g.recv_all():
+                for d, addr in g.recv_all():
                     if not self._faults[i].silent:
                         ep.receive_bytes(d, now)
+                        if ep.addressed and g.remote is None:
+                            g.learn(addr)
             self._flush(i)
 
     def _apply_setpoints(self) -> None:

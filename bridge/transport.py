@@ -72,8 +72,14 @@ class UdpEndpoint:
         self.received = 0
         self.send_errors = 0
 
-    def recv_all(self) -> list[bytes]:
-        out: list[bytes] = []
+    def recv_all(self) -> list[tuple[bytes, tuple[str, int]]]:
+        """Every waiting datagram with its sender's address.
+
+        The reply address is not learned here: a stranger's junk must not redirect the
+        vehicle's telemetry. The caller calls :meth:`learn` for a sender whose datagram held a
+        valid packet for this vehicle.
+        """
+        out: list[tuple[bytes, tuple[str, int]]] = []
         while True:
             try:
                 data, addr = self.sock.recvfrom(65535)
@@ -81,9 +87,12 @@ class UdpEndpoint:
                 return out
             except ConnectionRefusedError:
                 continue
-            self.remote = (addr[0], addr[1])
             self.received += 1
-            out.append(data)
+            out.append((data, (addr[0], addr[1])))
+
+    def learn(self, addr: tuple[str, int]) -> None:
+        """Send from now on to ``addr`` (a sender that spoke valid MAVLink to this vehicle)."""
+        self.remote = addr
 
     def send(self, data: bytes) -> None:
         if self.remote is None:
