@@ -140,6 +140,7 @@ def _mission_and_metrics(
         arena_min_enu_m=lo,
         arena_max_enu_m=hi,
         spots_enu_m=spots,
+        obstacles_m=cyl,
         endpoint_enu_m=np.array(m.endpoint_enu_m, dtype=np.float64),
         rho_star_m=m.rho_star_m,
         detection_radius_m=m.detection_radius_m,

@@ -207,8 +207,12 @@ class Mission(_Section, frozen=True):
     ] = 1.0
     herd_hold_s: Annotated[NonNegative, Meta(description="... for this long [s].")] = 5.0
     search: Annotated[
-        Literal["random", "coverage"],
-        Meta(description="Search strategy of unassigned searchers."),
+        Literal["coverage", "band", "random", "rake", "lanes"],
+        Meta(
+            description="Search strategy of unassigned searchers: 'coverage' (a shared coverage "
+            "map, default), 'band' (random waypoints in the targets' altitude band), 'random' "
+            "(the paper's random patrol over the arena), 'rake', 'lanes'."
+        ),
     ] = "coverage"
     target_sensing_range_m: Annotated[
         NonNegative, Meta(description="Targets flee pursuers closer than this [m].")
