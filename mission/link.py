@@ -64,7 +64,7 @@ from mission.link_protocol import (
 FLAVOURS = ("encircle", "px4", "ardupilot")
 COMMAND_RETRY_S = 0.5
 COMMAND_ATTEMPTS = 8
-OFFBOARD_STREAM_S = 1.2
+OFFBOARD_STREAM_S = 1.5  # PX4 needs > 1 s of stream; margin for lost setpoints
 ARDUPILOT_RESEND_S = 0.5
 _M = mavlink2
 _SPT = LAYOUTS[_M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED]
@@ -849,7 +849,7 @@ class FleetLink:
         elif v.start_phase == "mode" and not v.commands:
             if v.results.get(mavlink2.MAV_CMD_DO_SET_MODE) != ok:
                 v.mode_tries += 1
-                if v.mode_tries > 3:
+                if v.mode_tries > 8:
                     raise RuntimeError(f"vehicle {i}: OFFBOARD refused {v.mode_tries} times")
                 self._phase(v, "begin", now)
             elif v.armed:
