@@ -1,4 +1,4 @@
-"""Distance queries between vehicles and buildings, through python-fcl.
+"""Distance queries between vehicles and buildings: python-fcl for buildings, a k-d tree for pairs.
 
 The rest of the mission layer sees numpy only: this module owns every ``fcl`` object.
 
@@ -14,7 +14,15 @@ zero-radius sphere is not used as a point probe because FCL's GJK returns wrong 
 degenerate spheres (measured: 2.236 instead of 2.0 for a point beside a cylinder).
 
 Besides the FCL world, :func:`cylinder_clearance` gives the same centre-to-surface distance in
-closed form, vectorised over any number of points; the metrics use it on long trajectories.
+closed form, vectorised over any number of points; the metrics use it on long trajectories, and
+:meth:`CollisionWorld.buildings_within` uses it as the broad phase (every (vehicle, building)
+pair whose closed-form distance is within the range plus a slack for FCL's GJK tolerance goes to
+FCL, which gives the distance and the nearest point that are returned).
+
+Vehicle pairs (:meth:`CollisionWorld.vehicle_pairs_within`) are found with ``scipy``'s
+``cKDTree.query_pairs`` on the centres (built once per :meth:`CollisionWorld.update`) and exact
+numpy centre distances: sphere-sphere distances need no GJK, and an FCL broad phase calls back
+into Python once per candidate pair (about 12,700 candidates per tick for 160 vehicles).
 """
 
 from __future__ import annotations
@@ -24,10 +32,16 @@ from typing import Any
 import fcl
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from mission.fleet import FloatArray, check_shape
 
 IntArray = NDArray[np.intp]
+
+#: Slack of the closed-form building broad phase [m, relative]: FCL's GJK distances agree with
+#: :func:`cylinder_clearance` to about 1e-5 relative, so no pair FCL puts in range is missed.
+BROAD_PHASE_SLACK_M = 1e-2
+BROAD_PHASE_SLACK_REL = 1e-3
 
 __all__ = ["CollisionWorld", "IntArray", "cylinder_clearance", "cylinder_nearest_point"]
 
@@ -84,7 +98,7 @@ def cylinder_nearest_point(points_enu: FloatArray, cylinder: FloatArray) -> Floa
 
 
 class CollisionWorld:
-    """Static buildings and moving vehicles, with broad-phase distance queries (python-fcl).
+    """Static buildings (python-fcl) and moving vehicles (a k-d tree), with distance queries.
 
     Parameters
     ----------
@@ -119,23 +133,19 @@ class CollisionWorld:
         self._body_geoms = [fcl.Sphere(float(r)) for r in self.body_radius_m]
         self._body_objs = [fcl.CollisionObject(g, fcl.Transform()) for g in self._body_geoms]
         self.pos_enu = np.zeros((self.n, 3))
-        # Broad-phase managers of inflated spheres (radius range/2), one per queried range.
-        self._range_managers: dict[float, tuple[Any, list[Any], dict[int, int]]] = {}
+        self._tree: Any = None  # k-d tree of the vehicle centres, built on the first pair query
 
     # ------------------------------------------------------------------ vehicles
     def update(self, pos_enu: FloatArray) -> None:
-        """Move the vehicles to ``pos_enu``, shape (n, 3) ENU [m], and refit the broad phase."""
+        """Move the vehicles to ``pos_enu``, shape (n, 3) ENU [m]."""
         self.pos_enu = check_shape("pos_enu", pos_enu, (self.n, 3)).copy()
-        for manager, objs, _ in self._range_managers.values():
-            for obj, p in zip(objs, self.pos_enu, strict=True):
-                obj.setTranslation(p)
-            manager.update()
+        self._tree = None
 
     def vehicle_pairs_within(self, range_m: float) -> tuple[IntArray, IntArray, FloatArray]:
         """Vehicle pairs whose centres are closer than ``range_m`` (positions of the last update).
 
-        Broad phase: FCL's dynamic AABB tree over spheres of radius ``range_m / 2`` (their boxes
-        overlap for every pair within range); exact centre distances then filter the candidates.
+        Broad phase: a k-d tree over the centres (``cKDTree.query_pairs``, radius slightly above
+        ``range_m``); exact numpy centre distances then filter the candidates.
 
         Returns
         -------
@@ -144,37 +154,16 @@ class CollisionWorld:
         dist : ndarray, shape (k,)
             Centre distances [m].
         """
+        empty = np.zeros(0, dtype=np.intp)
         if range_m <= 0.0 or self.n < 2:
-            empty = np.zeros(0, dtype=np.intp)
             return empty, empty.copy(), np.zeros(0)
-        key = float(range_m)
-        if key not in self._range_managers:
-            geoms = [fcl.Sphere(0.5 * key) for _ in range(self.n)]
-            objs = [
-                fcl.CollisionObject(g, fcl.Transform(p.copy()))
-                for g, p in zip(geoms, self.pos_enu, strict=True)
-            ]
-            manager = fcl.DynamicAABBTreeCollisionManager()
-            manager.registerObjects(objs)
-            manager.setup()
-            self._range_managers[key] = (manager, objs, {id(g): v for v, g in enumerate(geoms)})
-        manager, _, index = self._range_managers[key]
-        found: list[tuple[int, int]] = []
-        request = fcl.DistanceRequest()
-
-        def candidate(o1: Any, o2: Any, _data: Any) -> bool:
-            # The callback receives copies of the objects; the geometries identify the vehicles.
-            res = fcl.DistanceResult()
-            fcl.distance(o1, o2, request, res)
-            found.append((index[id(res.o1)], index[id(res.o2)]))
-            return False
-
-        manager.collide(None, candidate)
-        if not found:
-            empty = np.zeros(0, dtype=np.intp)
+        if self._tree is None:
+            self._tree = cKDTree(self.pos_enu)
+        pairs = self._tree.query_pairs(float(range_m) * (1.0 + 1e-9), output_type="ndarray")
+        if pairs.shape[0] == 0:
             return empty, empty.copy(), np.zeros(0)
-        pairs = np.sort(np.array(found, dtype=np.intp), axis=1)
-        pairs = np.unique(pairs, axis=0)
+        pairs = np.sort(pairs.astype(np.intp, copy=False), axis=1)
+        pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
         dist = np.linalg.norm(self.pos_enu[pairs[:, 0]] - self.pos_enu[pairs[:, 1]], axis=1)
         keep = dist < range_m
         return pairs[keep, 0], pairs[keep, 1], dist[keep]
@@ -224,8 +213,10 @@ class CollisionWorld:
     ) -> tuple[IntArray, IntArray, FloatArray, FloatArray]:
         """Every (vehicle, building) pair whose centre-to-surface distance is below a range.
 
-        Broad phase: the building AABB tree against a sphere of radius ``range_m`` per vehicle;
-        narrow phase: FCL's sphere-cylinder distance for each candidate.
+        Broad phase: the closed-form distance (:func:`cylinder_clearance`) of every (vehicle,
+        building) pair against the range plus a slack (``BROAD_PHASE_SLACK_M`` +
+        ``BROAD_PHASE_SLACK_REL`` x range); narrow phase: FCL's sphere-cylinder distance and
+        nearest point for each candidate (the values returned).
 
         Parameters
         ----------
@@ -249,31 +240,20 @@ class CollisionWorld:
         rows_d: list[float] = []
         rows_p: list[FloatArray] = []
         if self._building_objs:
-            for v in range(self.n):
-                if reach[v] <= 0.0:
-                    continue
-                probe = fcl.CollisionObject(fcl.Sphere(float(reach[v])), fcl.Transform(p[v].copy()))
-                hits: list[int] = []
-
-                def broad(o1: Any, o2: Any, _data: Any, hits: list[int] = hits) -> bool:
-                    res = fcl.DistanceResult()
-                    fcl.distance(o1, o2, fcl.DistanceRequest(), res)
-                    geom = res.o1 if id(res.o1) in self._building_index else res.o2
-                    hits.append(self._building_index[id(geom)])
-                    return False
-
-                self._buildings.collide(probe, None, broad)
+            closed = cylinder_clearance(p, self.cylinders)  # (n, m)
+            slack = BROAD_PHASE_SLACK_M + BROAD_PHASE_SLACK_REL * np.abs(reach)
+            near = (closed < (reach + slack)[:, None]) & (reach > 0.0)[:, None]
+            for v, k in zip(*np.nonzero(near), strict=True):
                 body = self._body_objs[v]
                 body.setTranslation(p[v])
-                for k in sorted(set(hits)):
-                    res = fcl.DistanceResult()
-                    fcl.distance(self._building_objs[k], body, self._request, res)
-                    d = float(res.min_distance) + float(self.body_radius_m[v])
-                    if d < reach[v]:
-                        rows_v.append(v)
-                        rows_b.append(k)
-                        rows_d.append(d)
-                        rows_p.append(np.asarray(res.nearest_points[0]))
+                res = fcl.DistanceResult()
+                fcl.distance(self._building_objs[k], body, self._request, res)
+                d = float(res.min_distance) + float(self.body_radius_m[v])
+                if d < reach[v]:
+                    rows_v.append(int(v))
+                    rows_b.append(int(k))
+                    rows_d.append(d)
+                    rows_p.append(np.asarray(res.nearest_points[0]))
         return (
             np.array(rows_v, dtype=np.intp),
             np.array(rows_b, dtype=np.intp),

@@ -79,3 +79,32 @@ def test_no_buildings_gives_infinite_distance() -> None:
     world = CollisionWorld(np.zeros((0, 4)), np.array([0.3]))
     dist, near, idx = world.nearest_building(np.zeros((1, 3)))
     assert np.isinf(dist[0]) and np.isnan(near[0]).all() and idx[0] == -1
+
+
+def test_buildings_within_prefilter_keeps_every_pair_fcl_puts_in_range() -> None:
+    # Reference: FCL's distance for every (vehicle, building) pair, no broad phase.
+    rng = np.random.default_rng(11)
+    cyl = np.array([[0.0, 0.0, 4.0, 1.5], [12.0, -3.0, 10.0, 3.0], [-8.0, 9.0, 2.5, 1.0]])
+    n = 150
+    p = rng.uniform([-20, -20, 0], [25, 20, 25], size=(n, 3))
+    reach = rng.uniform(0.5, 15.0, size=n)
+    world = CollisionWorld(cyl, np.full(n, 0.3))
+    veh, bld, dist, _ = world.buildings_within(p, reach)
+    expected = []
+    for v in range(n):
+        for k in range(cyl.shape[0]):
+            d, _, _ = CollisionWorld(cyl[k : k + 1], np.array([0.3])).nearest_building(p[v : v + 1])
+            if d[0] < reach[v]:
+                expected.append((v, k, d[0]))
+    assert list(zip(veh.tolist(), bld.tolist(), strict=True)) == [(v, k) for v, k, _ in expected]
+    np.testing.assert_allclose(dist, [d for _, _, d in expected], rtol=1e-12)
+    assert len(expected) > 20  # the ranges reach buildings often enough to test something
+
+
+def test_pairs_at_the_range_boundary_are_excluded() -> None:
+    p = np.array([[0.0, 0.0, 0.0], [4.0, 0.0, 0.0], [0.0, 3.0, 0.0]])
+    world = CollisionWorld(np.zeros((0, 4)), np.full(3, 0.3))
+    world.update(p)
+    i, j, d = world.vehicle_pairs_within(4.0)  # 0-1 at exactly 4 m: not closer than the range
+    assert (i.tolist(), j.tolist()) == ([0], [2])
+    np.testing.assert_allclose(d, [3.0])
