@@ -336,13 +336,16 @@ class Avoidance:
         influenced = apf & (clearance <= rho0)
 
         # The APF rows (buildings, vehicles): q itself, or mirrored for a centre inside a building.
-        a = np.flatnonzero(apf)
+        # Only rows at most rho0 away can feel a force (eq. 31 is exactly 0 outside; the slack
+        # covers the rounding of the clearance recomputed from q).
+        a = np.flatnonzero(apf & (clearance <= rho0 + 1e-6))
         q_apf = p[veh[a]] - away[a] * dist[a, None]
         f_rep = repulsive_force(
             p[veh[a]], q_apf, goal[veh[a]], prm.k_rep, rho0[a], prm.n, offset[a], prm.dims, cap
         )
         force = np.zeros((n, 3))
-        np.add.at(force, veh[a], f_rep)
+        for axis in range(3):
+            force[:, axis] = np.bincount(veh[a], weights=f_rep[:, axis], minlength=n)
         v_goal = v_des + prm.k_att * (goal - p)
         if self.safe:
             limit = np.full(n, np.inf)
@@ -372,9 +375,11 @@ class Avoidance:
             base = np.einsum("ij,ij->i", toward, vq)
             mean = 0.5 * np.einsum("ij,ij->i", toward, v_cmd[veh] + v_cmd[other])
             bound = np.where(shared, mean + 0.5 * w_allow, base + w_allow)
-            # A constraint whose bound is above the vehicle's top speed cannot bind.
+            # A constraint whose bound is above the vehicle's top speed cannot bind. The live
+            # rows sorted by vehicle (each vehicle's rows in their order): the cyclic projections
+            # visit them in this order, vehicle by vehicle.
             live = np.flatnonzero(bound < self.max_speed_mps[veh])
-            groups = _rank_groups(veh[live])
+            live = live[np.argsort(veh[live], kind="stable")]
             # Side step: to the right of the obstacle direction (horizontal), buildings and
             # vehicles only. Both vehicles of a blocked pair step to their right: they turn
             # around each other the same way, and a symmetric jam becomes a roundabout.
@@ -382,20 +387,9 @@ class Avoidance:
             side[:, 0], side[:, 1] = toward[:, 1], -toward[:, 0]
             side *= (prm.sidestep_gain * apf)[:, None]
             for k in range(prm.projection_passes):
-                moved = False
                 last = k == prm.projection_passes - 1
-                for g in groups:
-                    rows = live[g]
-                    who = veh[rows]
-                    excess = np.einsum("ij,ij->i", toward[rows], v_cmd[who]) - bound[rows]
-                    over = excess > 1e-9
-                    if over.any():
-                        moved = True
-                        r_o = rows[over]
-                        binding[r_o] = True
-                        step = away[r_o] if last else away[r_o] + side[r_o]
-                        v_cmd[who[over]] += step * excess[over, None]
-                if not moved:
+                step = away if last else away + side
+                if not _project_pass(v_cmd, live, veh, toward, bound, step, binding):
                     break
             if prm.brake_priority and live.size:
                 # Braking before turning. An autopilot at its tilt limit splits the tilt between
@@ -413,21 +407,8 @@ class Avoidance:
                 share = np.where(room > 0.0, w_m**2 / (2.0 * a_full * np.maximum(room, 1e-9)), 1.0)
                 share = np.clip(share, 0.0, 1.0)
                 ratio = np.sqrt(1.0 - share**2) / np.maximum(share, 1e-9)
-                for g in groups:
-                    rows = live[g]
-                    who = veh[rows]
-                    dev = v_cmd[who] - v[who]
-                    dn = np.einsum("ij,ij->i", toward[rows], dev)
-                    normal = dn[:, None] * toward[rows]
-                    t_cap = np.where(dn < 0.0, -dn * ratio[rows], np.inf)
-                    v_cmd[who] = v[who] + normal + _clip_speed(dev - normal, t_cap)
-                for g in groups:
-                    rows = live[g]
-                    who = veh[rows]
-                    excess = np.einsum("ij,ij->i", toward[rows], v_cmd[who]) - bound[rows]
-                    over = excess > 1e-9
-                    binding[rows[over]] = True
-                    v_cmd[who[over]] += away[rows[over]] * excess[over, None]
+                _brake_pass(v_cmd, v, live, veh, toward, ratio)
+                _project_pass(v_cmd, live, veh, toward, bound, away, binding)
             v_cmd = _clip_speed(v_cmd, self.max_speed_mps)
 
         active = np.zeros(n, dtype=bool)
@@ -518,22 +499,108 @@ class Avoidance:
         return veh, other, away, dist, clearance, vq, offset, decel, shared, apf
 
 
-def _rank_groups(veh: np.ndarray) -> list[np.ndarray]:
-    """Split row indices into groups in which every vehicle appears at most once.
+def _first_per_vehicle(hits: np.ndarray, who: np.ndarray) -> np.ndarray:
+    """The first of ``hits`` (positions, increasing) of each vehicle (rows sorted by vehicle)."""
+    w = who[hits]
+    first = np.ones(hits.size, dtype=bool)
+    first[1:] = w[1:] != w[:-1]
+    return hits[first]
 
-    Group r holds each vehicle's r-th row (in the order given), so the rows of one group can be
-    projected at the same time and the groups one after the other (per vehicle: sequentially).
+
+def _project_pass(
+    v_cmd: FloatArray,
+    rows: np.ndarray,
+    veh: np.ndarray,
+    toward: FloatArray,
+    bound: FloatArray,
+    step: FloatArray,
+    binding: NDArray[np.bool_],
+) -> bool:
+    """One cyclic (Kaczmarz) pass over each vehicle's constraints, in place on ``v_cmd``.
+
+    Per vehicle the rows are visited in order and a row whose bound is exceeded
+    (``toward . v_cmd > bound``) moves the command by ``step x excess``. The vehicles are
+    independent (the bounds are fixed for the tick), so all of them advance together, from one
+    violated row to the next: a round costs one vectorised check of the rows still ahead, and
+    there are as many rounds as the most projections one vehicle makes in the pass.
+
+    Parameters
+    ----------
+    v_cmd : ndarray, shape (n, 3)
+        Commands [m/s], updated in place.
+    rows : ndarray of int, shape (r,)
+        Constraint rows, sorted by vehicle (each vehicle's rows in the order of the pass).
+    veh : ndarray of int, shape (k,)
+        Vehicle of every row.
+    toward, step : ndarray, shape (k, 3)
+        Unit normal toward the obstacle, and the correction per m/s of excess.
+    bound : ndarray, shape (k,)
+        Largest allowed ``toward . v_cmd`` [m/s].
+    binding : ndarray of bool, shape (k,)
+        Set True for every row that moved a command.
+
+    Returns
+    -------
+    bool
+        Whether any command moved.
     """
-    if veh.size == 0:
-        return []
-    order = np.argsort(veh, kind="stable")
-    sorted_veh = veh[order]
-    first = np.searchsorted(sorted_veh, sorted_veh, side="left")
-    rank = np.empty(veh.size, dtype=np.intp)
-    rank[order] = np.arange(veh.size) - first
-    by_rank = np.argsort(rank, kind="stable")
-    cuts = np.searchsorted(rank[by_rank], np.arange(1, int(rank.max()) + 1))
-    return [g for g in np.split(by_rank, cuts) if g.size]
+    who = veh[rows]
+    ahead = np.arange(rows.size)
+    moved = False
+    stop = np.empty(v_cmd.shape[0], dtype=np.intp)
+    while ahead.size:
+        r, w = rows[ahead], who[ahead]
+        excess = np.einsum("ij,ij->i", toward[r], v_cmd[w]) - bound[r]
+        hits = np.flatnonzero(excess > 1e-9)
+        if hits.size == 0:
+            break
+        hits = _first_per_vehicle(hits, w)
+        v_cmd[w[hits]] += step[r[hits]] * excess[hits, None]
+        binding[r[hits]] = True
+        moved = True
+        # Go on after the projected row, for the vehicles that moved (the others are done).
+        stop.fill(rows.size)
+        stop[w[hits]] = ahead[hits]
+        ahead = ahead[ahead > stop[w]]
+    return moved
+
+
+def _brake_pass(
+    v_cmd: FloatArray,
+    v: FloatArray,
+    rows: np.ndarray,
+    veh: np.ndarray,
+    toward: FloatArray,
+    ratio: FloatArray,
+) -> None:
+    """Braking before turning, in place on ``v_cmd`` (rows as in :func:`_project_pass`).
+
+    Per vehicle and row in order: with ``dev = v_cmd - v`` and its normal part
+    ``dn = toward . dev``, a braking deviation (``dn < 0``) caps the tangential part of ``dev``
+    at ``-dn x ratio``. Rows that leave the command as it is are skipped; the vehicles advance
+    together from one capped row to the next.
+    """
+    who = veh[rows]
+    ahead = np.arange(rows.size)
+    stop = np.empty(v_cmd.shape[0], dtype=np.intp)
+    while ahead.size:
+        r, w = rows[ahead], who[ahead]
+        t = toward[r]
+        dev = v_cmd[w] - v[w]
+        dn = np.einsum("ij,ij->i", t, dev)
+        normal = dn[:, None] * t
+        tangential = dev - normal
+        t_norm = np.linalg.norm(tangential, axis=1)
+        t_cap = -dn * ratio[r]
+        hits = np.flatnonzero((dn < 0.0) & (t_norm > t_cap))
+        if hits.size == 0:
+            break
+        hits = _first_per_vehicle(hits, w)
+        scale = t_cap[hits] / np.maximum(t_norm[hits], 1e-12)
+        v_cmd[w[hits]] = v[w[hits]] + normal[hits] + tangential[hits] * scale[:, None]
+        stop.fill(rows.size)
+        stop[w[hits]] = ahead[hits]
+        ahead = ahead[ahead > stop[w]]
 
 
 def _clip_speed(v: FloatArray, vmax: FloatArray) -> FloatArray:
