@@ -22,6 +22,12 @@ Definitions (DESIGN.md "Mission terms")
 
 A change of a team's members restarts its capture and herd timers (``captured_s`` and
 ``herded_s`` keep their first value once set).
+
+Pair distances: for fleets of at least ``kd_tree_min_vehicles`` the pairs of each sample come from
+a k-d tree (``scipy.spatial.cKDTree.query_pairs``) within ``max(sum of the two largest radii,
+running minima)``; a pair farther apart can neither collide nor lower a minimum, so the minima
+(value, time, pair, first of equal values) and the events are those of all pairs. Until both
+minima are finite (the first block) every pair is evaluated.
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from mission.collision import cylinder_clearance
 from mission.fleet import N_STATE, POS, FloatArray, check_shape
@@ -124,6 +131,8 @@ class MetricsRecorder:
         Formation radius rho* [m].
     capture_tolerance_m, capture_hold_s, herd_radius_m, herd_hold_s, radius_window_s : float
         See the module docstring.
+    kd_tree_min_vehicles : int
+        Fleet size from which pair distances come from a k-d tree instead of all pairs.
     """
 
     def __init__(
@@ -138,6 +147,7 @@ class MetricsRecorder:
         herd_radius_m: float = 1.0,
         herd_hold_s: float = 5.0,
         radius_window_s: float = 5.0,
+        kd_tree_min_vehicles: int = 48,
     ) -> None:
         self.n = len(names)
         if len(roles) != self.n:
@@ -153,6 +163,7 @@ class MetricsRecorder:
         self.herd_radius_m = herd_radius_m
         self.herd_hold_s = herd_hold_s
         self.radius_window_s = radius_window_s
+        self.kd_tree_min_vehicles = kd_tree_min_vehicles
 
         role = np.array(self.roles)
         uav = role == UAV_ROLE
@@ -161,6 +172,8 @@ class MetricsRecorder:
         i, j = np.triu_indices(self.n, k=1)
         self._pi, self._pj = i.astype(np.intp), j.astype(np.intp)
         self._pair_contact = self.body_radius_m[i] + self.body_radius_m[j]
+        top2 = np.sort(self.body_radius_m)[-2:]
+        self._contact_max = float(top2.sum()) if self.n >= 2 else 0.0
         self._uu = uav[i] & uav[j]
         self._ut = (uav[i] & tgt[j]) | (tgt[i] & uav[j])
         self._in_pair_collision = np.zeros(i.shape, dtype=bool)
@@ -199,27 +212,81 @@ class MetricsRecorder:
     def _pairs(self, t: FloatArray, pos: FloatArray) -> None:
         if self._pi.size == 0:
             return
-        d = pair_distances(pos, self._pi, self._pj)  # (k, p)
-        for mask, ext in ((self._uu, self.min_uav_uav), (self._ut, self.min_uav_target)):
-            if mask.any():
-                sub = d[:, mask]
-                s, c = np.unravel_index(int(np.argmin(sub)), sub.shape)
-                if sub[s, c] < ext.value:
-                    p = np.flatnonzero(mask)[c]
-                    ext.value = float(sub[s, c])
-                    ext.time_s = float(t[s])
+        extrema = [
+            (mask, ext)
+            for mask, ext in ((self._uu, self.min_uav_uav), (self._ut, self.min_uav_target))
+            if mask.any()
+        ]
+        reach = max([self._contact_max, *(ext.value for _, ext in extrema)])
+        if self.n < self.kd_tree_min_vehicles or not np.isfinite(reach):
+            self._pairs_all(t, pos, extrema)
+            return
+        # Pairs within reach, sample by sample: (sample, pair index) sorted, and their distances.
+        n = self.n
+        r_query = reach * (1.0 + 1e-9) + 1e-9
+        samples, index, dists = [], [], []
+        for s in range(t.shape[0]):
+            found = cKDTree(pos[s]).query_pairs(r_query, output_type="ndarray")
+            if found.shape[0] == 0:
+                continue
+            i, j = found.min(axis=1).astype(np.intp), found.max(axis=1).astype(np.intp)
+            p = i * (2 * n - i - 1) // 2 + (j - i - 1)  # row of (i, j) in triu order
+            p.sort()
+            i, j = self._pi[p], self._pj[p]
+            samples.append(np.full(p.size, s, dtype=np.intp))
+            index.append(p)
+            dists.append(np.linalg.norm(pos[s, i, :] - pos[s, j, :], axis=-1))
+        if samples:
+            smp, pair, d = np.concatenate(samples), np.concatenate(index), np.concatenate(dists)
+        else:
+            smp = pair = np.zeros(0, dtype=np.intp)
+            d = np.zeros(0)
+        for mask, ext in extrema:
+            sel = np.flatnonzero(mask[pair])
+            if sel.size:
+                best = sel[int(np.argmin(d[sel]))]  # the first of equal values, as in all pairs
+                if d[best] < ext.value:
+                    p = int(pair[best])
+                    ext.value = float(d[best])
+                    ext.time_s = float(t[smp[best]])
                     ext.pair = [self.names[self._pi[p]], self.names[self._pj[p]]]
+        hit = np.flatnonzero(d < self._pair_contact[pair])
+        hs, hp = smp[hit], pair[hit]
+        # In contact at the previous sample: the carried state for sample 0, else a hit there.
+        npairs = self._pi.size
+        key = hs * npairs + hp
+        before = np.where(
+            hs == 0, self._in_pair_collision[hp], np.isin(key - npairs, key, assume_unique=True)
+        )
+        for s, p in zip(hs[~before], hp[~before], strict=True):
+            self._pair_event(float(t[s]), int(p))
+        self._in_pair_collision = np.zeros(npairs, dtype=bool)
+        self._in_pair_collision[hp[hs == t.shape[0] - 1]] = True
+
+    def _pairs_all(self, t: FloatArray, pos: FloatArray, extrema: list[tuple[Any, Any]]) -> None:
+        d = pair_distances(pos, self._pi, self._pj)  # (k, p)
+        for mask, ext in extrema:
+            sub = d[:, mask]
+            s, c = np.unravel_index(int(np.argmin(sub)), sub.shape)
+            if sub[s, c] < ext.value:
+                p = np.flatnonzero(mask)[c]
+                ext.value = float(sub[s, c])
+                ext.time_s = float(t[s])
+                ext.pair = [self.names[self._pi[p]], self.names[self._pj[p]]]
         contact = d < self._pair_contact
         onset = contact & ~np.vstack([self._in_pair_collision[None], contact[:-1]])
         for s, p in zip(*np.nonzero(onset), strict=True):
-            self.events.append(
-                {
-                    "time_s": float(t[s]),
-                    "kind": "uav-uav" if self._uu[p] else "vehicle-vehicle",
-                    "pair": [self.names[self._pi[p]], self.names[self._pj[p]]],
-                }
-            )
+            self._pair_event(float(t[s]), int(p))
         self._in_pair_collision = contact[-1]
+
+    def _pair_event(self, time_s: float, p: int) -> None:
+        self.events.append(
+            {
+                "time_s": time_s,
+                "kind": "uav-uav" if self._uu[p] else "vehicle-vehicle",
+                "pair": [self.names[self._pi[p]], self.names[self._pj[p]]],
+            }
+        )
 
     def _buildings(self, t: FloatArray, pos: FloatArray) -> None:
         if self.cylinders.shape[0] == 0:

@@ -332,3 +332,28 @@ def test_passing_building_at_8_mps_keeps_clear(
         avoid, np.array([start]), np.array([vel]), np.array([goal]), 6.0, SMALL_BUILDING
     )
     assert clearance.min() > radius[0], f"centre-to-surface {clearance.min():.2f} m"
+
+
+def test_projection_pass_matches_a_sequential_scan_per_vehicle() -> None:
+    from mission.guidance import _project_pass
+
+    rng = np.random.default_rng(8)
+    n, k = 12, 90
+    veh = rng.integers(0, n, size=k)
+    toward = rng.normal(size=(k, 3))
+    toward /= np.linalg.norm(toward, axis=1, keepdims=True)
+    bound = rng.uniform(-2.0, 6.0, size=k)
+    step = -toward + 0.3 * rng.normal(size=(k, 3))
+    v0 = rng.normal(0.0, 8.0, size=(n, 3))
+    rows = np.flatnonzero(rng.random(k) < 0.8)
+    rows = rows[np.argsort(veh[rows], kind="stable")]
+    v_fast, b_fast = v0.copy(), np.zeros(k, dtype=bool)
+    moved = _project_pass(v_fast, rows, veh, toward, bound, step, b_fast)
+    v_ref, b_ref = v0.copy(), np.zeros(k, dtype=bool)
+    for r in rows:  # the plain cyclic projection, one row after the other
+        excess = toward[r] @ v_ref[veh[r]] - bound[r]
+        if excess > 1e-9:
+            v_ref[veh[r]] += step[r] * excess
+            b_ref[r] = True
+    np.testing.assert_allclose(v_fast, v_ref, rtol=0, atol=1e-12)
+    assert (b_fast == b_ref).all() and moved == bool(b_ref.any()) and b_ref.sum() >= 5

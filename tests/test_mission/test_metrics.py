@@ -154,3 +154,30 @@ def test_herd_requires_capture() -> None:
     (tgt,) = rec.summary()["targets"]
     assert tgt["captured_s"] == pytest.approx(15.0)
     assert tgt["herded_s"] == pytest.approx(20.0)
+
+
+@pytest.mark.parametrize("block", [1, 5, 40])
+def test_k_d_tree_pairs_give_the_all_pairs_summary(block: int) -> None:
+    # 60 vehicles random-walking in a small box: many contacts, onsets and releases.
+    rng = np.random.default_rng(21)
+    n, k = 60, 200
+    pos = rng.uniform(-6.0, 6.0, size=(1, n, 3)) + np.cumsum(
+        rng.normal(0.0, 0.05, size=(k, n, 3)), axis=0
+    )
+    pos[:, 7] = pos[:, 3]  # a tie: two pairs at exactly the same distance at every sample
+    pos[:, 7, 0] += 0.25
+    pos[:, 8] = pos[:, 3]
+    pos[:, 8, 0] -= 0.25
+    t = DT * np.arange(1, k + 1)
+    roles = ["searcher"] * 45 + ["target"] * 15
+    names = [f"v{v}" for v in range(n)]
+    radius = rng.uniform(0.2, 0.4, size=n)
+    summaries = []
+    for threshold in (0, 10**9):  # k-d tree from the second block on, or all pairs always
+        rec = MetricsRecorder(
+            roles, names, radius, np.zeros((0, 4)), 3.0, kd_tree_min_vehicles=threshold
+        )
+        feed(rec, t, pos, [], block)
+        summaries.append(rec.summary())
+    assert summaries[0] == summaries[1]
+    assert summaries[0]["collisions"] > 20
