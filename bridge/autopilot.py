@@ -184,10 +184,16 @@ class Autopilot:
         (n, 4) float array
             ``[U1 N, U2 N, U3 N, U4]``.
         """
-        x = check_shape("state", state, (self.n, N_STATE))
+        x = np.asarray(state, dtype=np.float64)
+        if x.shape != (self.n, N_STATE):
+            x = check_shape("state", state, (self.n, N_STATE))  # raises with the usual message
         if sp.n != self.n:
             raise ValueError(f"setpoint table has {sp.n} vehicles, autopilot {self.n}")
+        # Written for a small fixed cost per call (about 60 numpy calls, no wrappers such as
+        # np.clip or np.sum with an axis); component-wise sums are in the order np.sum uses, so
+        # the inputs are the same to the last bit as the plain vectorised expressions.
         g, pr = self.gains, self.params
+        mini, maxi, sqrt = np.minimum, np.maximum, np.sqrt
         pos, vel = x[:, 0:3], x[:, 3:6]
         phi, theta, psi = x[:, PHI], x[:, THETA], x[:, PSI]
         p, q, r = x[:, P], x[:, Q], x[:, R]
@@ -203,40 +209,45 @@ class Autopilot:
         ez = err[:, 2]
         # the speed budget is shared along the way to go (err + 1 s of setpoint velocity)
         way = err + vref * 1.0
-        way_norm = np.sqrt(np.sum(way * way, axis=1))
-        frac_z = np.where(
-            way_norm > 0.0, np.abs(way[:, 2]) / np.where(way_norm > 0, way_norm, 1.0), 1.0
-        )
-        vz_cap = vmax * np.maximum(frac_z, g.min_vertical_speed_fraction)
-        approach = np.minimum(g.K1 / g.L1 * np.abs(ez), np.sqrt(2.0 * g.brake_z_mps2 * np.abs(ez)))
-        vz_cmd = np.clip(vref[:, 2] + np.sign(ez) * approach, -vz_cap, vz_cap)
+        way2 = way * way
+        way_norm = sqrt(way2[:, 0] + way2[:, 1] + way2[:, 2])
+        nonzero = way_norm > 0.0
+        frac_z = np.where(nonzero, np.abs(way[:, 2]) / np.where(nonzero, way_norm, 1.0), 1.0)
+        vz_cap = vmax * maxi(frac_z, g.min_vertical_speed_fraction)
+        abs_ez = np.abs(ez)
+        approach = mini(g.K1 / g.L1 * abs_ez, sqrt(2.0 * g.brake_z_mps2 * abs_ez))
+        vz_cmd = mini(maxi(vref[:, 2] + np.sign(ez) * approach, -vz_cap), vz_cap)
         fz = pr.g + g.L1 * (vz_cmd - vz) + aref[:, 2] + pr.d * vz  # U1 cos(phi)cos(theta)/m
-        fz = np.maximum(fz, g.min_thrust_g * pr.g)
+        fz = maxi(fz, g.min_thrust_g * pr.g)
 
         # horizontal: fuzzy feedback plus acceleration feed-forward, world axes
         a_h = aref[:, 0:2]
-        ff_norm = np.sqrt(np.sum(a_h * a_h, axis=1) + np.maximum(fz, 0.1 * pr.g) ** 2)
+        a_h2 = a_h * a_h
+        ff_norm = sqrt(a_h2[:, 0] + a_h2[:, 1] + maxi(fz, 0.1 * pr.g) ** 2)
         b = self.horizontal_ref(err[:, 0:2], derr[:, 0:2]) + a_h / ff_norm[:, None]
 
         # speed governor on the component along the horizontal velocity
-        v_h = vel[:, 0:2]
-        speed = np.sqrt(np.sum(v_h * v_h, axis=1))
-        v_cap = np.sqrt(np.maximum(vmax * vmax - vz * vz, 0.0))
+        vx, vy = vel[:, 0], vel[:, 1]
+        speed = sqrt(vx * vx + vy * vy)
+        v_cap = sqrt(maxi(vmax * vmax - vz * vz, 0.0))
         moving = speed > 1e-9
-        v_hat = np.where(moving[:, None], v_h / np.where(moving, speed, 1.0)[:, None], 0.0)
-        along = np.sum(b * v_hat, axis=1)
+        v_hat = np.where(moving[:, None], vel[:, 0:2] / np.where(moving, speed, 1.0)[:, None], 0.0)
+        bv = b * v_hat
+        along = bv[:, 0] + bv[:, 1]
         limit = g.governor_gain_s_per_m * (v_cap - speed)
-        b = b + (np.minimum(along, limit) - along)[:, None] * v_hat
+        b = b + (mini(along, limit) - along)[:, None] * v_hat
 
         # total tilt limit, both axes scaled together
         s_max = math.sin(g.max_tilt_rad)
-        b_norm = np.sqrt(np.sum(b * b, axis=1))
-        b = b * np.minimum(1.0, s_max / np.maximum(b_norm, 1e-12))[:, None]
+        bx, by = b[:, 0], b[:, 1]
+        b_norm = sqrt(bx * bx + by * by)
+        tilt = mini(1.0, s_max / maxi(b_norm, 1e-12))
+        bx, by = bx * tilt, by * tilt
 
         # into the heading frame
         cpsi, spsi = np.cos(psi), np.sin(psi)
-        s7_ref = cpsi * b[:, 0] + spsi * b[:, 1]
-        s8_ref = spsi * b[:, 0] - cpsi * b[:, 1]
+        s7_ref = cpsi * bx + spsi * by
+        s8_ref = spsi * bx - cpsi * by
 
         # attitude: s'' = K (s_ref - s) - L s', exact through phi' = p, theta' = q
         sphi, cphi = np.sin(phi), np.cos(phi)
@@ -246,12 +257,11 @@ class Autopilot:
         v8 = g.K3 * (s8_ref - s8) - g.L3 * s8_dot
         v7 = g.K2 * (s7_ref - s7) - g.L2 * s7_dot
         p_dot = (v8 + sphi * p * p) / cphi
-        q_dot = (
-            v7 + sth * cphi * (p * p + q * q) + 2.0 * cth * sphi * p * q + sth * sphi * p_dot
-        ) / (cth * cphi)
+        cc = cth * cphi
+        q_dot = (v7 + s7 * (p * p + q * q) + 2.0 * cth * sphi * p * q + sth * sphi * p_dot) / cc
 
         u = np.empty((self.n, N_INPUT))
-        u[:, 0] = np.clip(pr.m * fz / (cth * cphi), 0.0, self.thrust_max_n)
+        u[:, 0] = mini(maxi(pr.m * fz / cc, 0.0), self.thrust_max_n)
         u[:, 1] = pr.Jxx / pr.l * (p_dot - (pr.Jyy - pr.Jzz) / pr.Jxx * q * r)
         u[:, 2] = pr.Jyy / pr.l * (q_dot - (pr.Jzz - pr.Jxx) / pr.Jyy * p * r)
         yaw_err = wrap_pi(sp.yaw - psi)

@@ -146,9 +146,9 @@ def sugeno(rules: RuleBase, distance_m: ArrayLike, closing_mps: ArrayLike) -> Fl
 
 def _cell(x: FloatArray, centres: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
     """Index of the left centre and the fraction inside the cell (shoulders clamp)."""
-    i = np.clip(np.searchsorted(centres, x, side="right") - 1, 0, centres.size - 2)
+    i = np.minimum(np.maximum(np.searchsorted(centres, x, side="right") - 1, 0), centres.size - 2)
     left, right = centres[i], centres[i + 1]
-    frac = np.clip((x - left) / (right - left), 0.0, 1.0)
+    frac = np.minimum(np.maximum((x - left) / (right - left), 0.0), 1.0)
     return i, frac
 
 
@@ -177,9 +177,13 @@ def sugeno_interp(rules: RuleBase, distance_m: ArrayLike, closing_mps: ArrayLike
     c = np.atleast_1d(np.asarray(closing_mps, dtype=np.float64))
     i, a = _cell(d, rules.distance_m)
     j, b = _cell(c, rules.closing_mps)
-    t = rules.table
-    out: FloatArray = (1.0 - a) * ((1.0 - b) * t[i, j] + b * t[i, j + 1]) + a * (
-        (1.0 - b) * t[i + 1, j] + b * t[i + 1, j + 1]
+    # the table flattened: t[i, j], t[i, j + 1], t[i + 1, j], t[i + 1, j + 1] by one index each
+    nc = rules.closing_mps.size
+    flat = rules.table.ravel()
+    k = i * nc + j
+    a1, b1 = 1.0 - a, 1.0 - b
+    out: FloatArray = a1 * (b1 * flat[k] + b * flat[k + 1]) + a * (
+        b1 * flat[k + nc] + b * flat[k + nc + 1]
     )
     return out
 
@@ -212,7 +216,10 @@ def position_ref(
     de = np.asarray(error_rate_mps, dtype=np.float64)
     # at e = 0 the sign of -e' stands in (the limit from either side, since f(0, c) is odd):
     # this keeps ref exactly odd and ref(0, 0) = 0
-    sign = np.where(e != 0.0, np.sign(e), -np.sign(de))
+    sign = np.sign(e)
+    zero = e == 0.0
+    if zero.any():
+        sign = np.where(zero, -np.sign(de), sign)
     evaluate = sugeno_interp if method == "interp" else sugeno
     f = evaluate(rules, np.abs(e).ravel(), (-sign * de).ravel())
     out: FloatArray = sign * f.reshape(e.shape)
