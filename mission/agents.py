@@ -164,11 +164,11 @@ class MissionConfig:
     obstacle_clearance_m: float = 2.0
     map_cell_m: float | None = None
     map_layer_m: float | None = None
-    map_tau_s: float = 60.0
-    map_prior_weight: float = 1.0
+    map_tau_s: float = 15.0
+    map_prior_weight: float = 2.0
     map_share_s: float = 1.0
     map_candidates: int = 48
-    map_spread_m: float = 30.0
+    map_spread_m: float = 15.0
     map_turn_s: float = 1.0
     lane_spacing_m: float | None = None
     rake_spacing_m: float | None = None

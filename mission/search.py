@@ -1,13 +1,24 @@
-"""Search patterns: random-waypoint patrols, a rake sweep and an independent lane sweep.
+"""Search patterns: a cooperative coverage map, random-waypoint patrols, a rake and lane sweeps.
 
-The mission offers four (``MissionConfig.search``); the measured detection times are in
+The mission offers five (``MissionConfig.search``); the measured detection times are in
 ``mission/README.md``.
 
-``coverage`` (default): each searcher flies to a waypoint drawn uniformly in the box the targets
-fly in (the arena at the targets' altitude band, 4-40 m by default) and draws the next one on
-arrival. The targets wander the same way, so searchers and targets share one spatial density
-(random-waypoint motion concentrates towards the middle of the box), and the searchers stay
-dispersed; both make encounters more frequent than any uniform sweep of the same box.
+``coverage`` (default): a cooperative coverage map. The box the targets fly in (the arena at the
+targets' altitude band, 4-40 m by default) is cut into cells (:func:`coverage_grid`, 6 m by
+default: the width of the 2 x 3 m detection band). Each searcher stamps the cell it is in with
+the time (:func:`grid_cells`) and broadcasts the cells it stamped, with its current leg, once a
+second; every agent merges what it received into its own map and plans on that alone. A free
+searcher that reaches its goal picks the next one among candidate cell centres by
+:func:`leg_scores`: the worth (:func:`staleness_value`: a prior that follows where
+random-waypoint targets are, ``prod_axes (6 u (1 - u))^w``, times ``1 - exp(-age / tau)``)
+of the cells the straight leg passes, per second of flight at full speed (plus a turn
+overhead, which favours long legs), times a factor keeping the goal away from the other
+searchers' goals; cells on the legs the others announced count as swept. Goals are free cells
+only (clear of the buildings) and legs through a building are refused.
+
+``band``: each searcher flies to a waypoint drawn uniformly in the targets' flight box and draws
+the next one on arrival. The targets wander the same way, so searchers and targets share one
+spatial density (random-waypoint motion concentrates towards the middle of the box).
 
 ``random`` (the paper's "UAVs move randomly"): the same patrol over the whole arena height.
 
