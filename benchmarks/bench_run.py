@@ -12,7 +12,7 @@ Three measurements (each configuration in its own subprocess, so peak memory is 
 Stages are timed by wrapping methods in the worker process (the product code has no timers):
 ``fmu`` = ``CosimMaster.step`` (or ``NumpyFleet.step``), ``autopilot`` = ``Autopilot.compute``,
 ``mavlink`` = ``Simulator.tick`` minus physics, autopilot and tlog, plus ``FleetLink`` sends and
-receives, ``avoidance`` = ``Avoidance.__call__`` (k-d tree and FCL distance queries, APF), ``mission`` =
+receives, ``avoidance`` = ``Avoidance.__call__`` (k-d tree and FCL queries, APF), ``mission`` =
 ``Mission.tick`` minus avoidance, ``metrics`` = ``MetricsRecorder.update``, ``logging`` = the run
 folder writer and the tlog, ``other`` = the rest of the loop. Vehicle-ticks count every vehicle in
 every mission tick, including the connect and start ticks.
