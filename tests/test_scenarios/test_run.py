@@ -132,3 +132,19 @@ def test_tracking_scenario_through_run(tmp_path: Path) -> None:
     assert summary["success"] is True
     assert (tmp_path / "tracking-helix.png").stat().st_size > 10_000
     assert json.loads((tmp_path / "summary.json").read_text())["success"] is True
+
+
+def test_plots_and_replay_are_drawn_and_redrawn(tmp_path: Path) -> None:
+    scn = loads(SMALL, source="small.toml", overrides=["timing.duration_s=6"])
+    run(scn, out_dir=tmp_path, physics="numpy", plots=True, animation=True)
+    names = ("trajectories", "dist_searcher_target", "dist_searcher_searcher",
+             "dist_searcher_building")  # fmt: skip
+    for name in names:
+        assert (tmp_path / f"{name}.png").stat().st_size > 10_000, name
+    assert (tmp_path / "replay.gif").stat().st_size > 10_000
+    for name in names:
+        (tmp_path / f"{name}.png").unlink()
+    from scenarios.cli import main
+
+    assert main(["report", str(tmp_path)]) == 0
+    assert all((tmp_path / f"{name}.png").exists() for name in names)
