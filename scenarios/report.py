@@ -8,15 +8,10 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-#: Values the paper reports for its Table IV scenario (section III-B).
-PAPER = {
-    "uav_uav": 1.32957,
-    "uav_target": 1.94359,
-    "uav_obstacle": 1.60632,
-    "capture_s": "115-124",
-    "team_cost": ("913.55 (UAVs 3, 4, 5, 7)", "1218.1 (UAVs 1, 2, 6, 8)"),
-    "radius_m": 2.99,
-}
+#: Minimum distances the paper reports for its Table IV scenario (section III-B) [m].
+PAPER: dict[str, float] = {"uav_uav": 1.32957, "uav_target": 1.94359, "uav_obstacle": 1.60632}
+#: The paper's teams and their total costs (section III-B), in target order.
+PAPER_TEAMS: tuple[str, ...] = ("913.55 (UAVs 3, 4, 5, 7)", "1218.1 (UAVs 1, 2, 6, 8)")
 
 
 def _fmt(v: Any, digits: int = 3) -> str:
@@ -45,7 +40,7 @@ def comparison_rows(summary: Mapping[str, Any]) -> list[tuple[str, str, str]]:
         rows.append((label, _fmt(val, 5) + where, f"{PAPER[key]:.5f}"))
     rows.append(("collisions", _fmt(summary.get("collisions")), "0"))
     for j, t in enumerate(summary.get("targets", [])):
-        paper_cost = PAPER["team_cost"][j] if j < len(PAPER["team_cost"]) else "-"
+        paper_cost = PAPER_TEAMS[j] if j < len(PAPER_TEAMS) else "-"
         members = ", ".join(map(str, t.get("members") or []))
         rows.append((f"{t.get('id')}: team", members or "-", paper_cost.split(" (")[-1][:-1]))
         rows.append((f"{t.get('id')}: team cost", _fmt(t.get("total_cost"), 2), paper_cost))

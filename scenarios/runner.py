@@ -23,7 +23,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -214,7 +214,7 @@ def run(
     overrides: Sequence[str] = (),
     stop: threading.Event | None = None,
     progress: bool | ProgressFn = False,
-    physics: str = "fmu",
+    physics: Literal["fmu", "numpy"] = "fmu",
     plots: bool | None = None,
     animation: bool | None = None,
 ) -> dict[str, Any]:
@@ -509,7 +509,7 @@ def sim(
     host: str = "127.0.0.1",
     speed: float = 1.0,
     gcs: bool = True,
-    physics: str = "fmu",
+    physics: Literal["fmu", "numpy"] = "fmu",
     tlog: Path | None = None,
     print_fn: Callable[[str], None] = print,
 ) -> None:

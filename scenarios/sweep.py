@@ -332,7 +332,7 @@ def run_one(
         summary = runner.run(
             scenario,
             out_dir=Path(out_dir),
-            physics=physics,
+            physics="numpy" if physics == "numpy" else "fmu",
             progress=False,
             plots=False,
             animation=False,
