@@ -333,6 +333,8 @@ class Mission:
             else check_shape("obstacles_m", cfg.obstacles_m, (None, 4))
         )
         self._clear = cfg.obstacle_clearance_m + float(np.max(cfg.body_radius_m, initial=0.0))
+        # A target's wander leg keeps room for its formation (rho*) plus the clearance.
+        self._tclear = self._clear + cfg.rho_star_m
         self._twp: FloatArray = np.zeros((len(self.targets), 3))
         self._carrot: FloatArray | None = None
 
@@ -494,7 +496,12 @@ class Mission:
         q = len(self.targets)
         if q:
             self._twp = np.stack(
-                [draw_waypoints(1, self._lo, self._hi, p, self._rng)[0] for p in self._tparams]
+                [
+                    draw_waypoints(
+                        1, self._lo, self._hi, p, self._rng, self._obst, self._tclear, pos[j]
+                    )[0]
+                    for p, j in zip(self._tparams, self.targets, strict=True)
+                ]
             )
         self._carrot = pos[self.targets].copy()
 
@@ -1072,7 +1079,8 @@ class Mission:
             params = self._tparams[q]
             pt = pos[[j]]
             if np.linalg.norm(self._twp[q] - pt[0]) <= params.arrive_m:
-                self._twp[q] = draw_waypoints(1, self._lo, self._hi, params, self._rng)[0]
+                self._twp[q] = draw_waypoints(1, self._lo, self._hi, params, self._rng,
+                                              self._obst, self._tclear, pt[0])[0]  # fmt: skip
             v, _ = target_velocity(pt, self._twp[[q]], pursuers, self._lo, self._hi, params)
             # A carrot that runs ahead at the commanded velocity, kept within 1 m of the target.
             c = self._carrot[q] + v[0] * dt

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mission.fleet import FloatArray, check_shape
+from mission.search import leg_points, outside_cylinders
 
 
 @dataclass(frozen=True)
@@ -46,10 +47,32 @@ def draw_waypoints(
     arena_max_enu_m: FloatArray,
     params: TargetParams,
     rng: np.random.Generator,
+    cylinders: FloatArray | None = None,
+    clearance_m: float = 0.0,
+    from_enu_m: FloatArray | None = None,
 ) -> FloatArray:
-    """``count`` wander waypoints, uniform in the target's flight box, shape (count, 3)."""
+    """``count`` wander waypoints, uniform in the target's flight box, shape (count, 3).
+
+    With ``cylinders`` (buildings ``[cx, cy, cz, radius]``, from the ground to ``2 cz``) a
+    waypoint within ``clearance_m`` of a building, or (given ``from_enu_m``, shape (3,)) one
+    whose straight leg from there passes within it, is drawn again (at most 50 times), so a
+    wandering target never heads into a wall and stays there.
+    """
     lo, hi = flight_box(arena_min_enu_m, arena_max_enu_m, params)
-    return np.asarray(rng.uniform(lo, hi, size=(count, 3)), dtype=np.float64)
+    out = np.asarray(rng.uniform(lo, hi, size=(count, 3)), dtype=np.float64)
+    if cylinders is None or len(cylinders) == 0:
+        return out
+    for _ in range(50):
+        if from_enu_m is None:
+            bad = ~outside_cylinders(out, cylinders, clearance_m)
+        else:
+            pts = leg_points(np.asarray(from_enu_m, dtype=np.float64), out, 1.0)
+            clear = outside_cylinders(pts.reshape(-1, 3), cylinders, clearance_m)
+            bad = np.asarray(~clear.reshape(count, -1).all(axis=1))
+        if not bad.any():
+            break
+        out[bad] = rng.uniform(lo, hi, size=(int(bad.sum()), 3))
+    return out
 
 
 def flight_box(

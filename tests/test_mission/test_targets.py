@@ -2,6 +2,7 @@
 
 import numpy as np
 
+from mission.search import leg_points, outside_cylinders
 from mission.targets import TargetParams, draw_waypoints, flee_velocity, target_velocity
 
 LO, HI = np.array([-10.0, -10.0, 0.0]), np.array([210.0, 210.0, 90.0])
@@ -72,3 +73,20 @@ def test_fleeing_target_keeps_out_of_walls_and_ground():
     assert trace[:, 0].min() >= LO[0] + params.margin_m - step
     assert trace[:, 2].min() >= params.alt_min_m - step
     assert trace[-1, 0] < 0.0  # it did flee west, up to the wall
+
+
+def test_wander_waypoints_and_legs_keep_clear_of_buildings():
+    lo, hi = np.array([0.0, 0.0, 0.0]), np.array([100.0, 100.0, 60.0])
+    towers = np.array([[50.0, 50.0, 30.0, 15.0], [20.0, 80.0, 25.0, 8.0]])  # up to 60 and 50 m
+    rng = np.random.default_rng(4)
+    start = np.array([10.0, 10.0, 20.0])
+    wp = draw_waypoints(200, lo, hi, TargetParams(), rng, towers, 5.0)
+    assert np.all(outside_cylinders(wp, towers, 5.0))
+    legs = draw_waypoints(200, lo, hi, TargetParams(), rng, towers, 5.0, start)
+    pts = leg_points(start, legs, 1.0).reshape(-1, 3)
+    assert np.all(outside_cylinders(pts, towers, 5.0))
+    # Without buildings the draw is the plain uniform one.
+    np.testing.assert_array_equal(
+        draw_waypoints(5, lo, hi, TargetParams(), np.random.default_rng(1)),
+        draw_waypoints(5, lo, hi, TargetParams(), np.random.default_rng(1), None, 5.0, start),
+    )
