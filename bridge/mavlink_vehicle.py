@@ -44,6 +44,7 @@ from mission.link_protocol import (
     Px4MainMode,
     RawPacket,
     TypeMask,
+    WireLayout,
     pack_v2,
     px4_custom_mode,
     signing_timestamp,
@@ -78,13 +79,40 @@ _BARRIER_BYTES = BARRIER_NAME.encode()
 # Messages the endpoint decodes itself (unsigned); everything else goes through pymavlink.
 _FAST_IN = frozenset({_SPT.msg_id, _NVI.msg_id})
 
-# One vehicle's telemetry inputs in MAVLink frames, as Python floats:
+_ESS = LAYOUTS[_M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE]
+_HBT = LAYOUTS[_M.MAVLINK_MSG_ID_HEARTBEAT]
+_SYS = LAYOUTS[_M.MAVLINK_MSG_ID_SYS_STATUS]
+_ATQ = LAYOUTS[_M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION]
+_GPI = LAYOUTS[_M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT]
+_PTL = LAYOUTS[_M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED]
+_SENSORS = (
+    _M.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | _M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | _M.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | _M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | _M.MAV_SYS_STATUS_SENSOR_GPS
+)
+# SYS_STATUS fields in constructor order (extensions 0), the battery full and healthy.
+_SYS_ARGS = (_SENSORS, _SENSORS, _SENSORS, 100, 16_000, -1, 100, 0, 0, 0, 0, 0, 0)
+_SYS_WIRE = (*_SYS_ARGS[0:6], *_SYS_ARGS[7:13], _SYS_ARGS[6], 0, 0, 0)
+_HALF_PI = math.pi / 2.0
+_TWO_PI = 2.0 * math.pi
+
+# One vehicle's telemetry inputs in MAVLink frames, as Python values:
 # (local position NED [m], velocity NED [m/s], Euler angles NED [rad], body rates FRD [rad/s],
-#  world position NED [m]).
-NedRow = tuple[list[float], list[float], list[float], list[float], list[float]]
+#  world position NED [m], quaternion [w, x, y, z] FRD to NED,
+#  GLOBAL_POSITION_INT fields lat, lon [1e-7 deg], alt, relative_alt [mm], vx, vy, vz [cm/s],
+#  hdg [cdeg]).
+NedRow = tuple[
+    list[float], list[float], list[float], list[float], list[float], list[float], list[int]
+]
 
 
-def telemetry_rows(states_enu: FloatArray, local_origins_enu: FloatArray) -> list[NedRow]:
+def telemetry_rows(
+    states_enu: FloatArray,
+    local_origins_enu: FloatArray,
+    home: frames.GeodeticReference | None = None,
+) -> list[NedRow]:
     """Convert the whole fleet to MAVLink frames at once, one :data:`NedRow` per vehicle.
 
     Parameters
@@ -93,13 +121,25 @@ def telemetry_rows(states_enu: FloatArray, local_origins_enu: FloatArray) -> lis
         True fleet state (ENU).
     local_origins_enu : ndarray (n, 3)
         World position of each vehicle's LOCAL_NED origin [m].
+    home : GeodeticReference, optional
+        Geodetic position of the world origin (GLOBAL_POSITION_INT); default PX4 SITL's.
     """
-    pos_ned, vel_ned, eul_ned, rates_frd = frames.state_enu_to_ned(states_enu)
-    local_ned = frames.enu_to_ned_pos(np.asarray(states_enu)[..., 0:3] - local_origins_enu)
+    s = np.asarray(states_enu, dtype=np.float64)
+    pos_ned, vel_ned, eul_ned, rates_frd = frames.state_enu_to_ned(s)
+    local_ned = frames.enu_to_ned_pos(s[..., 0:3] - local_origins_enu)
+    quat = frames.euler_to_quaternion(eul_ned)
+    geo = frames.ned_to_geodetic(pos_ned, home or frames.GeodeticReference())
+    # round half to even like Python's round(); velocities saturate at the int16 range
+    gpi = np.empty((len(s), 8), dtype=np.int64)
+    gpi[:, 0:2] = np.rint(geo[:, 0:2] * 1e7)
+    gpi[:, 2] = np.rint(geo[:, 2] * 1000)
+    gpi[:, 3] = np.rint((s[:, 2] - local_origins_enu[:, 2]) * 1000)
+    gpi[:, 4:7] = np.clip(np.rint(vel_ned * 100), -32768, 32767)
+    gpi[:, 7] = np.rint(np.degrees(eul_ned[:, 2]) * 100) % 36000
     return list(
         zip(
             local_ned.tolist(), vel_ned.tolist(), eul_ned.tolist(), rates_frd.tolist(),
-            pos_ned.tolist(), strict=True,
+            pos_ned.tolist(), quat.tolist(), gpi.tolist(), strict=True,
         )
     )  # fmt: skip
 
@@ -198,6 +238,17 @@ class _Setpoint:
     yaw_ned: float | None
     type_mask: int
     received_us: int
+    # the same in the world frame (ENU, position about the world origin), converted once
+    pos_enu: tuple[float, ...] | None = None
+    vel_enu: tuple[float, ...] | None = None
+    acc_enu: tuple[float, ...] | None = None
+    yaw_enu: float | None = None
+
+
+# (pos [m], vel [m/s], acc [m/s^2] ENU or None, yaw [rad] ENU): the setpoint as plain floats.
+SetpointRow = tuple[
+    tuple[float, ...] | None, tuple[float, ...] | None, tuple[float, ...] | None, float
+]
 
 
 @dataclass
@@ -258,11 +309,14 @@ class MavlinkVehicle:
         self.local_origin_enu = (
             np.zeros(3) if local_origin_enu is None else np.asarray(local_origin_enu, float)
         )
+        self._origin = tuple(float(x) for x in self.local_origin_enu)
         self.stats = EndpointStats()
         self._sink = _Sink()
         self.mav = mavlink2.MAVLink(self._sink, srcSystem=sysid, srcComponent=VEHICLE_COMPONENT_ID)
         self.mav.robust_parsing = True
         self._signed = signing_key is not None
+        # hand-pack unsigned telemetry (pymavlink encodes signed packets; tests compare both)
+        self._handpack = not self._signed
         if signing_key is not None:
             if len(signing_key) != 32:
                 raise ValueError("signing_key must be 32 bytes")
@@ -705,7 +759,19 @@ class MavlinkVehicle:
         prev = self._setpoint
         if prev is None or now_us - prev.received_us > STREAM_GAP_US:
             self._stream_start_us = now_us
-        self._setpoint = _Setpoint(groups[0], groups[1], groups[2], yaw, int(mask), now_us)
+        # ENU with plain float operations, the same IEEE operations as mission.frames
+        o = self._origin
+        pe = None if groups[0] is None else (pos[1] + o[0], pos[0] + o[1], -pos[2] + o[2])
+        ve = None if groups[1] is None else (vel[1], vel[0], -vel[2])
+        ae = None if groups[2] is None else (acc[1], acc[0], -acc[2])
+        ye = None if yaw is None else ((_HALF_PI - yaw) + math.pi) % _TWO_PI - math.pi
+        self._setpoint = _Setpoint(
+            groups[0], groups[1], groups[2], yaw, int(mask), now_us,
+            tuple(float(x) for x in pe) if pe is not None else None,
+            tuple(float(x) for x in ve) if ve is not None else None,
+            tuple(float(x) for x in ae) if ae is not None else None,
+            ye,
+        )  # fmt: skip
 
     def _reject_setpoint(self, why: str) -> None:
         self.stats.rejected_setpoints += 1
@@ -769,28 +835,37 @@ class MavlinkVehicle:
             self._setpoint = None
             self._hold_pos = self._state[0:3].copy()
 
-    @property
-    def setpoint(self) -> ActiveSetpoint:
-        """The setpoint the autopilot should track now (world frame ENU)."""
+    def setpoint_row(self) -> SetpointRow:
+        """The setpoint the autopilot should track now (world frame ENU), as plain floats.
+
+        Returns ``(pos, vel, acc, yaw)``: tuples of 3 [m, m/s, m/s^2] or None (field not used)
+        and the yaw [rad, from East, counter-clockwise]; :attr:`setpoint` as arrays.
+        """
         b = self.behaviour
         if b == Behaviour.OFFBOARD:
             sp = self._setpoint
             if sp is not None and (self.flavour != "ardupilot" or self._ardupilot_flying):
-                pos = None if sp.pos_ned is None else frames.ned_to_enu_pos(sp.pos_ned)
-                pos = None if pos is None else pos + self.local_origin_enu
-                vel = None if sp.vel_ned is None else frames.ned_to_enu_vel(sp.vel_ned)
-                acc = None if sp.acc_ned is None else frames.ned_to_enu_vel(sp.acc_ned)
-                if sp.yaw_ned is not None:
-                    self._hold_yaw = float(frames.yaw_ned_to_enu(sp.yaw_ned))
-                return ActiveSetpoint(pos, vel, acc, self._hold_yaw)
+                if sp.yaw_enu is not None:
+                    self._hold_yaw = sp.yaw_enu
+                return sp.pos_enu, sp.vel_enu, sp.acc_enu, self._hold_yaw
+        hp = self._hold_pos.tolist()
         if b == Behaviour.TAKEOFF:
-            pos = np.array([self._hold_pos[0], self._hold_pos[1], self._takeoff_alt_enu_z])
-            return ActiveSetpoint(pos, None, None, self._hold_yaw)
+            return (hp[0], hp[1], self._takeoff_alt_enu_z), None, None, self._hold_yaw
         if b == Behaviour.LAND:
-            pos = np.array([self._hold_pos[0], self._hold_pos[1], self._land_z])
             vz = -LAND_SPEED_MPS if self._land_z > self.local_origin_enu[2] else 0.0
-            return ActiveSetpoint(pos, np.array([0.0, 0.0, vz]), None, self._hold_yaw)
-        return ActiveSetpoint(self._hold_pos.copy(), np.zeros(3), None, self._hold_yaw)
+            return (hp[0], hp[1], self._land_z), (0.0, 0.0, vz), None, self._hold_yaw
+        return tuple(hp), (0.0, 0.0, 0.0), None, self._hold_yaw
+
+    @property
+    def setpoint(self) -> ActiveSetpoint:
+        """The setpoint the autopilot should track now (world frame ENU)."""
+        pos, vel, acc, yaw = self.setpoint_row()
+        return ActiveSetpoint(
+            None if pos is None else np.array(pos, dtype=np.float64),
+            None if vel is None else np.array(vel, dtype=np.float64),
+            None if acc is None else np.array(acc, dtype=np.float64),
+            float(yaw),
+        )
 
     # ----------------------------------------------------------------- telemetry
     def telemetry(self, now_us: int, state_enu: FloatArray, ned: NedRow | None = None) -> None:
@@ -826,28 +901,35 @@ class MavlinkVehicle:
 
     def _ned_row(self) -> NedRow:
         if self._ned is None:
-            self._ned = telemetry_rows(self._state[None], self.local_origin_enu[None])[0]
+            self._ned = telemetry_rows(self._state[None], self.local_origin_enu[None], self.home)[0]
         return self._ned
 
+    def _put(
+        self,
+        layout: WireLayout,
+        wire: tuple[object, ...],
+        make: Callable[[], mavlink2.MAVLink_message],
+    ) -> None:
+        """Queue one message: hand-packed from its wire-order fields, or ``make()`` encoded by
+        pymavlink (signed packets)."""
+        if self._handpack:
+            self._queue(pack_v2(layout, self.mav, *wire))
+        else:
+            self._send(make())
+
     def _emit(self, msg_id: int) -> None:
-        s = self._state
         t_ms = (self._now_us // 1000) & 0xFFFFFFFF
         m = mavlink2
         if msg_id == m.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
             local, vel = self._ned_row()[0:2]
-            if self._signed:
-                self._send(m.MAVLink_local_position_ned_message(t_ms, *local, *vel))
-            else:
-                self._queue(pack_v2(_LPN, self.mav, t_ms, *local, *vel))
+            self._put(_LPN, (t_ms, *local, *vel),
+                      lambda: m.MAVLink_local_position_ned_message(t_ms, *local, *vel))  # fmt: skip
             return
         if msg_id == m.MAVLINK_MSG_ID_ATTITUDE:
             eul, rates = self._ned_row()[2:4]
-            if self._signed:
-                self._send(m.MAVLink_attitude_message(t_ms, *eul, *rates))
-            else:
-                self._queue(pack_v2(_ATT, self.mav, t_ms, *eul, *rates))
+            self._put(_ATT, (t_ms, *eul, *rates),
+                      lambda: m.MAVLink_attitude_message(t_ms, *eul, *rates))  # fmt: skip
             return
-        _, vel_ned, eul_ned, rates_frd, pos_ned = self._ned_row()
         if msg_id == m.MAVLINK_MSG_ID_HEARTBEAT:
             base = m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (
                 m.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0
@@ -860,24 +942,15 @@ class MavlinkVehicle:
                 else m.MAV_AUTOPILOT_PX4
             )
             status = m.MAV_STATE_ACTIVE if self.armed else m.MAV_STATE_STANDBY
-            self._send(
-                m.MAVLink_heartbeat_message(
-                    m.MAV_TYPE_QUADROTOR, autopilot, base, self.custom_mode, status, 3
-                )
-            )
+            custom = self.custom_mode
+            self._put(
+                _HBT, (custom, m.MAV_TYPE_QUADROTOR, autopilot, base, status, 3),
+                lambda: m.MAVLink_heartbeat_message(
+                    m.MAV_TYPE_QUADROTOR, autopilot, base, custom, status, 3
+                ),
+            )  # fmt: skip
         elif msg_id == m.MAVLINK_MSG_ID_SYS_STATUS:
-            sensors = (
-                m.MAV_SYS_STATUS_SENSOR_3D_GYRO
-                | m.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-                | m.MAV_SYS_STATUS_SENSOR_3D_MAG
-                | m.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-                | m.MAV_SYS_STATUS_SENSOR_GPS
-            )
-            self._send(
-                m.MAVLink_sys_status_message(
-                    sensors, sensors, sensors, 100, 16_000, -1, 100, 0, 0, 0, 0, 0, 0
-                )
-            )
+            self._put(_SYS, _SYS_WIRE, lambda: m.MAVLink_sys_status_message(*_SYS_ARGS))
         elif msg_id == m.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
             if self.behaviour == Behaviour.TAKEOFF:
                 landed = m.MAV_LANDED_STATE_TAKEOFF
@@ -887,20 +960,42 @@ class MavlinkVehicle:
                 landed = m.MAV_LANDED_STATE_ON_GROUND
             else:
                 landed = m.MAV_LANDED_STATE_IN_AIR
-            self._send(m.MAVLink_extended_sys_state_message(m.MAV_VTOL_STATE_MC, landed))
+            vtol = m.MAV_VTOL_STATE_MC
+            self._put(
+                _ESS, (vtol, landed), lambda: m.MAVLink_extended_sys_state_message(vtol, landed)
+            )
         elif msg_id == m.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
-            q = frames.euler_to_quaternion(eul_ned)
-            self._send(m.MAVLink_attitude_quaternion_message(t_ms, *q, *rates_frd, [0.0] * 4))
+            row = self._ned_row()
+            q, rates_frd = row[5], row[3]
+            self._put(
+                _ATQ, (t_ms, *q, *rates_frd, 0.0, 0.0, 0.0, 0.0),
+                lambda: m.MAVLink_attitude_quaternion_message(t_ms, *q, *rates_frd, [0.0] * 4),
+            )  # fmt: skip
         elif msg_id == m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
-            lat, lon, alt = frames.ned_to_geodetic(pos_ned, self.home)
-            rel = s[2] - self.local_origin_enu[2]
-            hdg = round(math.degrees(eul_ned[2]) * 100) % 36000
-            self._send(
-                m.MAVLink_global_position_int_message(
-                    t_ms, round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
-                    round(rel * 1000), *(min(max(round(v * 100), -32768), 32767)
-                                         for v in vel_ned), hdg,
-                )
+            g = self._ned_row()[6]
+            self._put(_GPI, (t_ms, *g),
+                      lambda: m.MAVLink_global_position_int_message(t_ms, *g))  # fmt: skip
+        elif msg_id == m.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:
+            sp_pos, sp_vel, _, yaw = self.setpoint_row()
+            mask = int(TypeMask.ACC_IGNORE | TypeMask.YAW_RATE_IGNORE)
+            nan3 = (math.nan, math.nan, math.nan)
+            og = self._origin
+            # enu_to_ned_pos(pos - origin) and enu_to_ned_vel with plain float operations
+            p = (
+                nan3
+                if sp_pos is None
+                else (sp_pos[1] - og[1], sp_pos[0] - og[0], -(sp_pos[2] - og[2]))
+            )
+            v = nan3 if sp_vel is None else (sp_vel[1], sp_vel[0], -sp_vel[2])
+            mask |= _POS_BITS if sp_pos is None else 0
+            mask |= _VEL_BITS if sp_vel is None else 0
+            yaw_ned = float(frames.yaw_enu_to_ned(yaw))
+            frame = m.MAV_FRAME_LOCAL_NED
+            self._put(
+                _PTL, (t_ms, *p, *v, 0.0, 0.0, 0.0, yaw_ned, 0.0, mask, frame),
+                lambda: m.MAVLink_position_target_local_ned_message(
+                    t_ms, frame, mask, *p, *v, 0.0, 0.0, 0.0, yaw_ned, 0.0
+                ),
             )  # fmt: skip
         elif msg_id == m.MAVLINK_MSG_ID_HOME_POSITION:
             o = frames.enu_to_ned_pos(self.local_origin_enu)
@@ -909,20 +1004,6 @@ class MavlinkVehicle:
                 m.MAVLink_home_position_message(
                     round(lat * 1e7), round(lon * 1e7), round(alt * 1000), 0.0, 0.0, 0.0,
                     [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, self._now_us,
-                )
-            )  # fmt: skip
-        elif msg_id == m.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:
-            sp = self.setpoint
-            mask = TypeMask.ACC_IGNORE | TypeMask.YAW_RATE_IGNORE
-            p = np.full(3, np.nan) if sp.pos_enu is None else frames.enu_to_ned_pos(
-                sp.pos_enu - self.local_origin_enu)  # fmt: skip
-            v = np.full(3, np.nan) if sp.vel_enu is None else frames.enu_to_ned_vel(sp.vel_enu)
-            mask |= TypeMask.POS_IGNORE if sp.pos_enu is None else 0
-            mask |= TypeMask.VEL_IGNORE if sp.vel_enu is None else 0
-            self._send(
-                m.MAVLink_position_target_local_ned_message(
-                    t_ms, m.MAV_FRAME_LOCAL_NED, int(mask), *p, *v, 0.0, 0.0, 0.0,
-                    float(frames.yaw_enu_to_ned(sp.yaw_rad)), 0.0,
                 )
             )  # fmt: skip
         elif msg_id == m.MAVLINK_MSG_ID_AUTOPILOT_VERSION:

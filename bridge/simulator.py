@@ -9,6 +9,10 @@ Per tick (one mission period, ``k = mission_period_s / physics_step_s`` physics 
    physics each step; a disarmed vehicle gets zero inputs);
 4. telemetry of every vehicle in sysid order, then (lockstep) the barrier reply closing the tick.
 
+Each vehicle sends what it queued in one step as one UDP datagram (several MAVLink packets, split
+only beyond ``link_protocol.MAX_DATAGRAM_BYTES``), in lockstep the tick's telemetry with the
+barrier as its last packet; the tlog still holds every packet on its own.
+
 Simulated time is an integer count of microseconds; every MAVLink timestamp (``time_boot_ms``,
 ``time_usec``) and the tlog use it, in both time modes. In real time the loop is paced to the wall
 clock (``realtime_speed`` simulated seconds per wall second) and never waits for barriers.
@@ -30,10 +34,18 @@ from bridge.autopilot import Autopilot
 from bridge.dynamics import NumpyFleet, VehicleParams
 from bridge.mavlink_vehicle import Behaviour, MavlinkVehicle, telemetry_rows
 from bridge.ports import PortPlan, client_address, port_table
-from bridge.setpoints import SetpointError, SetpointTable
-from bridge.transport import TlogWriter, UdpEndpoint, is_barrier, wait_readable
+from bridge.setpoints import SetpointTable
+from bridge.transport import (
+    TlogWriter,
+    UdpEndpoint,
+    barriers_only,
+    holds_barrier,
+    is_barrier,
+    wait_readable,
+)
 from mission import frames
 from mission.fleet import N_INPUT, N_STATE, FloatArray, check_shape
+from mission.frames import wrap_pi
 from mission.link_impair import Impairment
 from mission.link_protocol import MAX_SYSTEM_ID
 
@@ -326,7 +338,7 @@ class Simulator:
         box = self._inbox[i]
         for d, addr in datagrams:
             box.datagrams.append((d, addr))
-            if is_barrier(d):
+            if holds_barrier(d):
                 box.barrier_seen = True
 
     def _handle_inbox(self) -> None:
@@ -336,8 +348,10 @@ class Simulator:
             ep = self.endpoints[i]
             sock = self._sockets[i]
             for d, addr in box.datagrams:
-                if self._faults[i].silent and not is_barrier(d):
-                    continue
+                if self._faults[i].silent:
+                    d = barriers_only(d)
+                    if not d:
+                        continue
                 for pkt in ep.receive_bytes(d, now):
                     if self._tlog is not None:
                         self._tlog.write(now, pkt)
@@ -355,38 +369,70 @@ class Simulator:
             self._flush(i)
 
     def _apply_setpoints(self) -> None:
-        for i, ep in enumerate(self.endpoints):
-            sp = ep.setpoint
-            try:
-                self.setpoints.set(
-                    i, pos=sp.pos_enu, vel=sp.vel_enu, acc=sp.acc_enu, yaw_rad=sp.yaw_rad
-                )
-            except SetpointError:
-                ep.stats.rejected_setpoints += 1
+        """Every endpoint's setpoint into the ``SetpointTable`` at once.
+
+        A row with a non-finite enabled field or yaw (or no field) is rejected and counted, and
+        the vehicle keeps its previous setpoint (``SetpointTable.set`` semantics)."""
+        zero3 = (0.0, 0.0, 0.0)
+        flat: list[tuple[float, ...]] = []
+        used: list[tuple[bool, bool, bool]] = []
+        for ep in self.endpoints:
+            p, v, a, yaw = ep.setpoint_row()
+            flat.append((*(p or zero3), *(v or zero3), *(a or zero3), yaw))
+            used.append((p is not None, v is not None, a is not None))
+        rows = np.array(flat, dtype=np.float64)
+        has = np.array(used, dtype=bool)
+        finite = np.isfinite(rows)
+        ok = (
+            (finite[:, 0:3].all(axis=1) | ~has[:, 0])
+            & (finite[:, 3:6].all(axis=1) | ~has[:, 1])
+            & (finite[:, 6:9].all(axis=1) | ~has[:, 2])
+            & finite[:, 9]
+            & has.any(axis=1)
+        )
+        t = self.setpoints
+        if ok.all():
+            t.has_pos[:], t.has_vel[:], t.has_acc[:] = has[:, 0], has[:, 1], has[:, 2]
+            t.pos[:], t.vel[:], t.acc[:] = rows[:, 0:3], rows[:, 3:6], rows[:, 6:9]
+            t.yaw[:] = wrap_pi(rows[:, 9])
+            return
+        t.has_pos[ok], t.has_vel[ok], t.has_acc[ok] = has[ok, 0], has[ok, 1], has[ok, 2]
+        t.pos[ok], t.vel[ok], t.acc[ok] = rows[ok, 0:3], rows[ok, 3:6], rows[ok, 6:9]
+        t.yaw[ok] = wrap_pi(rows[ok, 9])
+        for i in np.flatnonzero(~ok).tolist():
+            self.endpoints[i].stats.rejected_setpoints += 1
 
     def _flush(self, i: int) -> None:
-        """Send vehicle i's queued packets (payload through the impairment, barrier direct)."""
-        now_s = self._time_us / US
-        sock, gcs, imp = self._sockets[i], self._gcs[i], self._impair[i]
-        silent = self._faults[i].silent
-        for pkt in self.endpoints[i].take_outgoing():
-            if is_barrier(pkt):
-                self._out(sock, pkt)
-                continue
-            if silent:
-                continue
+        """Send vehicle i's queued packets as one datagram: the payload through the impairment,
+        then the barrier (if queued, always the last packet) direct."""
+        packets = self.endpoints[i].take_outgoing()
+        if not packets:
+            if self._impair[i].active and not self._faults[i].silent:
+                self._send_batch(i, self._impair[i].due(self._time_us / US))
+            return
+        barrier = [packets.pop()] if is_barrier(packets[-1]) else []
+        imp = self._impair[i]
+        if self._faults[i].silent:
+            packets = []
+        else:
+            gcs = self._gcs[i]
             if gcs is not None:
-                gcs.send(pkt)
-            for due in imp.submit(now_s, pkt) if imp.active else [pkt]:
-                self._out(sock, due)
-        if imp.active and not silent:
-            for due in imp.due(now_s):
-                self._out(sock, due)
+                gcs.send_packets(packets)
+            if imp.active:
+                now_s = self._time_us / US
+                due: list[bytes] = []
+                for pkt in packets:
+                    due.extend(imp.submit(now_s, pkt))
+                due.extend(imp.due(now_s))
+                packets = due
+        self._send_batch(i, packets + barrier)
 
-    def _out(self, sock: UdpEndpoint, pkt: bytes) -> None:
+    def _send_batch(self, i: int, packets: list[bytes]) -> None:
+        if not packets:
+            return
         if self._tlog is not None:
-            self._tlog.write(self._time_us, pkt)
-        sock.send(pkt)
+            self._tlog.write_many(self._time_us, packets)
+        self._sockets[i].send_packets(packets)
 
     def tick(self) -> tuple[FloatArray, FloatArray]:
         """Advance one mission period.
@@ -421,7 +467,7 @@ class Simulator:
             ts[j] = self._time_us / US
             states[j] = self._state
         now = self._time_us
-        rows = telemetry_rows(self._state, self._local_origins)
+        rows = telemetry_rows(self._state, self._local_origins, self.home)
         for i in self._order:
             ep = self.endpoints[i]
             ep.update(now, self._state[i])

@@ -2,7 +2,9 @@
 
 This is the only module on the vehicle side that opens sockets or writes packet logs. The
 simulator hands it encoded packets and gets datagrams back; it knows nothing about MAVLink beyond
-recognising the lockstep barrier and the message id of SETUP_SIGNING (never logged).
+recognising the lockstep barrier, packet boundaries and the message id of SETUP_SIGNING (never
+logged). A datagram may hold several packets (one datagram per vehicle and tick each way in
+lockstep, the barrier last).
 """
 
 from __future__ import annotations
@@ -13,7 +15,12 @@ import struct
 from pathlib import Path
 from typing import BinaryIO
 
-from mission.link_protocol import BARRIER_MSG_ID, BARRIER_NAME, FIXED_EPOCH_UNIX_S
+from mission.link_protocol import (
+    BARRIER_MSG_ID,
+    BARRIER_NAME,
+    FIXED_EPOCH_UNIX_S,
+    batch_datagrams,
+)
 
 _SETUP_SIGNING_ID = 256
 _BARRIER_TAG = BARRIER_NAME.encode()
@@ -31,6 +38,46 @@ def msg_id_of(packet: bytes) -> int:
 def is_barrier(packet: bytes) -> bool:
     """True for a lockstep barrier packet (NAMED_VALUE_INT named LOCKSTEP)."""
     return msg_id_of(packet) == BARRIER_MSG_ID and _BARRIER_TAG in packet
+
+
+def packets_of(datagram: bytes) -> list[bytes] | None:
+    """Split a datagram at MAVLink 2 (or 1) packet boundaries (lengths only, no CRC check);
+    ``None`` if it is not a sequence of whole packets."""
+    out: list[bytes] = []
+    pos, end = 0, len(datagram)
+    while pos < end:
+        stx = datagram[pos]
+        if stx == 0xFD and end - pos >= 12:
+            size = 12 + datagram[pos + 1] + (13 if datagram[pos + 2] & 1 else 0)
+        elif stx == 0xFE and end - pos >= 8:
+            size = 8 + datagram[pos + 1]
+        else:
+            return None
+        if pos + size > end:
+            return None
+        out.append(datagram[pos : pos + size])
+        pos += size
+    return out
+
+
+def holds_barrier(datagram: bytes) -> bool:
+    """True if a datagram holds a lockstep barrier packet (any of its packets)."""
+    if _BARRIER_TAG not in datagram:
+        return False
+    parts = packets_of(datagram)
+    if parts is None:
+        return is_barrier(datagram)
+    return any(is_barrier(p) for p in parts)
+
+
+def barriers_only(datagram: bytes) -> bytes:
+    """The barrier packets of a datagram (empty if none): what a silenced link still passes."""
+    if _BARRIER_TAG not in datagram:
+        return b""
+    parts = packets_of(datagram)
+    if parts is None:
+        return datagram if is_barrier(datagram) else b""
+    return b"".join(p for p in parts if is_barrier(p))
 
 
 class TlogWriter:
@@ -51,6 +98,16 @@ class TlogWriter:
         self._f.write(struct.pack(">Q", FIXED_EPOCH_UNIX_S * 1_000_000 + sim_time_us))
         self._f.write(packet)
         self.packets += 1
+
+    def write_many(self, sim_time_us: int, packets: list[bytes]) -> None:
+        """:meth:`write` for several packets with one timestamp, in order (one file write)."""
+        if self._f is None:
+            return
+        stamp = struct.pack(">Q", FIXED_EPOCH_UNIX_S * 1_000_000 + sim_time_us)
+        keep = [p for p in packets if msg_id_of(p) != _SETUP_SIGNING_ID]
+        if keep:
+            self._f.write(stamp + stamp.join(keep))
+            self.packets += len(keep)
 
     def close(self) -> None:
         if self._f is not None:
@@ -102,6 +159,13 @@ class UdpEndpoint:
             self.sent += 1
         except OSError:  # nobody listening yet (ICMP refused) or buffer full: UDP drops it
             self.send_errors += 1
+
+    def send_packets(self, packets: list[bytes]) -> None:
+        """Send whole packets, as few datagrams as ``batch_datagrams`` makes of them."""
+        if self.remote is None or not packets:
+            return
+        for d in batch_datagrams(packets):
+            self.send(d)
 
     def close(self) -> None:
         self.sock.close()

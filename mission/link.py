@@ -21,6 +21,10 @@ until every vehicle's barrier reply (and so the whole tick's telemetry) has arri
         sim.tick()
         link.receive()
 
+In lockstep every packet for a vehicle waits in a per-vehicle queue until the tick ends; the tick's
+setpoint, commands and barrier then leave as one UDP datagram (the barrier its last packet). In
+real time packets leave as they are made.
+
 Start sequences (``poll_start``): PX4 / encircle: stream setpoints (hold here, at least the take-off
 altitude) for 1.2 s, OFFBOARD (``MAV_CMD_DO_SET_MODE`` 1, 6), arm; an airborne ``encircle`` vehicle
 is offboard-ready, so it switches at once. ArduPilot: GUIDED (4), arm, ``MAV_CMD_NAV_TAKEOFF`` to
@@ -56,6 +60,7 @@ from mission.link_protocol import (
     RawPacket,
     TypeMask,
     WireLayout,
+    batch_datagrams,
     pack_v2,
     signing_timestamp,
     split_v2,
@@ -263,6 +268,7 @@ class FleetLink:
         self._have_att = np.zeros(n, dtype=bool)
         self._gps_enu = np.full((n, 3), np.nan)
         self._dirty = False
+        self._outbox: dict[int, list[bytes]] = {}  # lockstep: vehicle -> packets of this tick
         self._connect_started = False
         self._start_deadline_s: float | None = None
         self._connect_deadline_s: float | None = None
@@ -374,10 +380,30 @@ class FleetLink:
         v = self._vehicles[i]
         if v.remote is None:
             return
+        if self.lockstep:
+            box = self._outbox.get(i)
+            if box is None:
+                self._outbox[i] = [pkt]
+            else:
+                box.append(pkt)
+            return
+        self._send_datagram(v, pkt)
+
+    def _send_datagram(self, v: _Vehicle, data: bytes) -> None:
+        if v.remote is None:
+            return
         try:
-            self._socks[v.sock].sendto(pkt, v.remote)
+            self._socks[v.sock].sendto(data, v.remote)
         except OSError:
             pass  # UDP: a refused or full send is a lost packet
+
+    def _flush_outbox(self) -> None:
+        """Lockstep: each vehicle's queued packets of this tick as one datagram, in order."""
+        box, self._outbox = self._outbox, {}
+        for i, packets in box.items():
+            v = self._vehicles[i]
+            for d in batch_datagrams(packets):
+                self._send_datagram(v, d)
 
     def _target(self, i: int) -> int:
         return self._vehicles[i].sysid or 0
@@ -449,6 +475,7 @@ class FleetLink:
             for i in range(self.n):
                 self._send_wire(i, _NVI, wire, payload=False)
             self._barrier_pending = True
+            self._flush_outbox()
 
     def send_setpoints(
         self, pos_enu: ArrayLike | None, vel_enu: ArrayLike | None, yaw_rad: ArrayLike
@@ -471,12 +498,38 @@ class FleetLink:
         vel = None if vel_enu is None else check_shape("vel_enu", vel_enu, (n, 3))
         yaw = check_shape("yaw_rad", np.broadcast_to(np.asarray(yaw_rad, float), (n,)), (n,))
         pos_ned = frames.enu_to_ned_pos(pos - self.origin_offsets_enu)
-        vel_ned = None if vel is None else frames.enu_to_ned_vel(vel)
+        has_pos = np.all(np.isfinite(pos_ned), axis=1)
+        has_vel: np.ndarray
+        if vel is None:
+            has_vel = np.zeros(n, dtype=bool)
+            vel_rows: list[list[float]] = []
+        else:
+            vel_ned = frames.enu_to_ned_vel(vel)
+            has_vel = np.all(np.isfinite(vel_ned), axis=1)
+            vel_rows = vel_ned.tolist()
         yaw_ned = frames.yaw_enu_to_ned(yaw)
+        mask = np.where(
+            has_pos & has_vel, int(TypeMask.POSITION_VELOCITY),
+            np.where(has_pos, int(TypeMask.POSITION_ONLY), int(TypeMask.VELOCITY_ONLY)),
+        )  # fmt: skip
+        mask = np.where(np.isfinite(yaw_ned), mask & ~int(TypeMask.YAW_IGNORE), mask)
+        send = (has_pos | has_vel).tolist()
+        hp, hv = has_pos.tolist(), has_vel.tolist()
+        pos_rows, yaws, masks = pos_ned.tolist(), yaw_ned.tolist(), mask.tolist()
+        now = self.clock_s
+        t_ms = round(now * 1000) & 0xFFFFFFFF
+        nan3 = (math.nan,) * 3
+        frame = mavlink2.MAV_FRAME_LOCAL_NED
         for i in range(n):
-            self._send_setpoint(
-                i, pos_ned[i], None if vel_ned is None else vel_ned[i], float(yaw_ned[i])
-            )
+            if not send[i]:
+                continue
+            wire = (
+                t_ms, *(pos_rows[i] if hp[i] else nan3), *(vel_rows[i] if hv[i] else nan3),
+                *nan3, yaws[i], math.nan, masks[i], self._target(i), VEHICLE_COMPONENT_ID, frame,
+            )  # fmt: skip
+            self._send_wire(i, _SPT, wire)
+            v = self._vehicles[i]
+            v.last_sp, v.last_sp_s = wire, now
         self.end_tick()
 
     def _send_setpoint(

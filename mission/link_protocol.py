@@ -156,6 +156,7 @@ LAYOUTS: dict[int, WireLayout] = {
         WireLayout.of(c)
         for c in (
             mavlink2.MAVLink_heartbeat_message,
+            mavlink2.MAVLink_sys_status_message,
             mavlink2.MAVLink_local_position_ned_message,
             mavlink2.MAVLink_attitude_message,
             mavlink2.MAVLink_attitude_quaternion_message,
@@ -198,6 +199,30 @@ def pack_v2(layout: WireLayout, mav: mavlink2.MAVLink, *wire_values: object) -> 
     mav.total_packets_sent += 1
     mav.total_bytes_sent += len(packet)
     return packet
+
+
+# MAVLink over UDP carries any number of whole packets per datagram (PX4 fills a network buffer
+# and sends it once per loop); datagrams stay under one Ethernet MTU.
+MAX_DATAGRAM_BYTES = 1400
+
+
+def batch_datagrams(packets: list[bytes], limit: int = MAX_DATAGRAM_BYTES) -> list[bytes]:
+    """Concatenate whole packets, in order, into as few datagrams of at most ``limit`` bytes as
+    possible (a longer packet travels alone); the last packet ends the last datagram."""
+    if len(packets) == 1:
+        return packets
+    out: list[bytes] = []
+    cur: list[bytes] = []
+    size = 0
+    for p in packets:
+        if cur and size + len(p) > limit:
+            out.append(b"".join(cur))
+            cur, size = [], 0
+        cur.append(p)
+        size += len(p)
+    if cur:
+        out.append(b"".join(cur))
+    return out
 
 
 @dataclass(frozen=True)
