@@ -48,11 +48,12 @@ def test_fly_takes_off_and_guides_external_vehicles(tmp_path: Path, flavour: str
         th.join(timeout=10)
         sim.close()
     assert summary["complete"], summary
-    # every vehicle took off from the ground and flies under the mission's control
-    assert np.all(truth[:, 2] > 1.0), truth[:, 2]
+    ts = read_timeseries(tmp_path)
+    # every vehicle took off from the ground (telemetry, in the shared world frame) ...
+    assert np.all(ts["states"][:, :, 2].max(axis=0) > 1.0), ts["states"][:, :, 2].max(axis=0)
+    # ... and flies under the mission's control: the searchers left their start positions
     moved = np.linalg.norm(truth[:, 0:2] - starts[:, 0:2], axis=1)
     assert np.all(moved[:4] > 1.0), moved
-    # telemetry (ENU, shared frame from the per-vehicle origins) matches the truth
-    ts = read_timeseries(tmp_path)
+    # telemetry (ENU, one frame from the per-vehicle origins) matches the truth
     last = ts["states"][-1, :, 0:3]
     assert np.all(np.linalg.norm(last - truth[:, 0:3], axis=1) < 3.0)
