@@ -231,3 +231,76 @@ def test_signing_rejects_unsigned_and_wrong_key() -> None:
     mav.signing.timestamp = signing_timestamp(0.0) + 1
     out = send(v, mav, sink, cmd(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1), 0)
     assert v.armed and acks(out)
+
+
+def _all_streams(v: MavlinkVehicle) -> None:
+    for msg_id in (
+        mavlink2.MAVLINK_MSG_ID_HEARTBEAT, mavlink2.MAVLINK_MSG_ID_SYS_STATUS,
+        mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+        mavlink2.MAVLINK_MSG_ID_ATTITUDE, mavlink2.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+        mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+        mavlink2.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
+    ):  # fmt: skip
+        v.intervals_us[msg_id] = PERIOD_US
+
+
+@pytest.mark.parametrize("flavour", ["px4", "ardupilot"])
+def test_hand_packed_telemetry_is_byte_identical_to_pymavlink(flavour: str) -> None:
+    """Every streamed message, hand-packed, equals pymavlink's encoding of the same message, over
+    random states (negative headings, saturated velocities, off-origin vehicles) and behaviours
+    (hold, offboard with and without yaw, take-off, landing)."""
+    rng = np.random.default_rng(3)
+    origin = np.array([4.0, -7.5, 1.25])
+    fast = vehicle(flavour, airborne=True, z=5.0, local_origin_enu=origin)
+    ref = vehicle(flavour, airborne=True, z=5.0, local_origin_enu=origin)
+    ref._handpack = False  # the pymavlink path
+    for v in (fast, ref):
+        _all_streams(v)
+    mav, sink = client()
+    seen: set[str] = set()
+    for k in range(60):
+        state = np.concatenate([rng.uniform(-300, 300, 3), rng.uniform(-400, 400, 3),
+                                rng.uniform(-3.5, 3.5, 3), rng.uniform(-9, 9, 3)])  # fmt: skip
+        now = (k + 1) * PERIOD_US
+        if k % 10 == 3:
+            yaw = float(rng.uniform(-3, 3))
+            mask = (
+                TypeMask.POSITION_ONLY & ~TypeMask.YAW_IGNORE
+                if k % 20 == 3
+                else TypeMask.VELOCITY_ONLY
+            )
+            mav.send(setpoint(tuple(rng.uniform(-50, 50, 3)), mask, yaw))  # type: ignore[arg-type]
+            pkt = sink.data.pop()
+            for v in (fast, ref):
+                v.receive_bytes(pkt, now)
+        if k == 20:
+            for v in (fast, ref):
+                v.behaviour = Behaviour.OFFBOARD
+        if k == 40:
+            for v in (fast, ref):
+                v._enter_land()
+        for v in (fast, ref):
+            v.update(now, state)
+            v.telemetry(now, state)
+        a, b = fast.take_outgoing(), ref.take_outgoing()
+        assert a == b
+        seen |= {m.get_type() for m in decode(a)}
+    assert {"HEARTBEAT", "SYS_STATUS", "EXTENDED_SYS_STATE", "ATTITUDE_QUATERNION",
+            "GLOBAL_POSITION_INT", "POSITION_TARGET_LOCAL_NED"} <= seen  # fmt: skip
+
+
+def test_setpoint_row_and_setpoint_agree_with_the_frames_module() -> None:
+    """The ENU setpoint converted once at reception equals mission.frames' conversion exactly."""
+    origin = np.array([4.0, -7.5, 1.25])
+    v = vehicle("px4", airborne=True, z=5.0, local_origin_enu=origin)
+    v.behaviour = Behaviour.OFFBOARD
+    mav, sink = client()
+    for pos, yaw in (((1.5, -2.25, -3.0), 2.9), ((-40.1, 7.7, -0.3), -3.1), ((0.1, 0.2, 0.3), 0.0)):
+        mav.send(setpoint(pos, TypeMask.POSITION_ONLY & ~TypeMask.YAW_IGNORE, yaw))
+        v.receive_bytes(sink.data.pop(), 0)
+        p, vel, acc, y = v.setpoint_row()
+        f32 = np.array(pos, dtype=np.float32).astype(np.float64)
+        assert p == tuple(frames.ned_to_enu_pos(f32) + origin)
+        assert vel is None and acc is None
+        assert y == float(frames.yaw_ned_to_enu(float(np.float32(yaw))))
+        np.testing.assert_array_equal(v.setpoint.pos_enu, np.array(p))

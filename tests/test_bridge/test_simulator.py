@@ -225,3 +225,76 @@ def test_sysids_beyond_254_repeat_on_the_wire_and_links_stay_apart() -> None:
     finally:
         sim.close()
         link.close()
+
+
+def test_one_datagram_per_vehicle_and_tick_each_way_barrier_last(tmp_path: Path) -> None:
+    """In lockstep flight each vehicle gets one datagram per tick (setpoint + barrier) and sends
+    one (telemetry + barrier, the barrier last); the tlog still holds every packet on its own."""
+    from bridge.transport import packets_of
+
+    n, ticks = 3, 40
+    sim, link = make(n, "encircle", airborne=True, tlog_path=tmp_path / "t.tlog")
+    try:
+        link.connect(5.0, step=sim.tick)
+        link.start(2.5, step=sim.tick)
+        goal = link.states_enu[:, 0:3] + STEP
+        before = sim.stats
+        for _ in range(ticks):
+            tick(sim, link, goal)
+        after = sim.stats
+        assert after["datagrams_in"] - before["datagrams_in"] == n * ticks
+        assert after["datagrams_out"] - before["datagrams_out"] == n * ticks
+        packets_in = after["packets_in"] - before["packets_in"]
+        packets_out = after["packets_out"] - before["packets_out"]
+        assert packets_in == 2 * n * ticks  # setpoint and barrier
+        assert packets_out >= 3 * n * ticks  # LOCAL_POSITION_NED, ATTITUDE, barrier, ...
+        # a vehicle's reply datagram as it goes to the socket: whole packets, the barrier last
+        sent: list[bytes] = []
+        sock = sim._sockets[0]
+        send = sock.send
+        sock.send = lambda d: (sent.append(d), send(d))[1]  # type: ignore[method-assign]
+        link.send_setpoints(goal, None, np.zeros(n))
+        sim.tick()
+        link.receive()
+        assert len(sent) == 1
+        parts = packets_of(sent[0])
+        assert parts is not None and len(parts) >= 3
+        kinds = [m.get_type() for m in decode_all(parts)]
+        assert kinds[-1] == "NAMED_VALUE_INT" and "NAMED_VALUE_INT" not in kinds[:-1]
+        assert {"LOCAL_POSITION_NED", "ATTITUDE"} <= set(kinds)
+    finally:
+        sim.close()
+        link.close()
+    conn = mavutil.mavlink_connection(str(tmp_path / "t.tlog"), dialect="common")
+    count = 0
+    while (m := conn.recv_match()) is not None:
+        assert m.get_type() != "BAD_DATA"
+        count += 1
+    assert count == sim.stats["packets_in"] + sim.stats["packets_out"]
+
+
+def decode_all(packets: list[bytes]) -> list[mavlink2.MAVLink_message]:
+    parser = mavlink2.MAVLink(None)
+    out = []
+    for p in packets:
+        out.extend(parser.parse_buffer(p) or [])
+    return out
+
+
+def test_invalid_setpoint_rows_are_rejected_and_the_rest_applied() -> None:
+    """The fleet-wide setpoint update keeps a vehicle's last setpoint when its row is not finite
+    and counts it, while the others take theirs."""
+    sim = Simulator(specs(3, True), mode="lockstep", flavour="encircle", physics="numpy")
+    try:
+        table = sim.setpoints
+        before = table.pos.copy()
+        sim.endpoints[1]._hold_pos = np.array([np.nan, 1.0, 2.0])
+        sim.endpoints[0]._hold_pos = np.array([7.0, 8.0, 9.0])
+        sim.endpoints[2]._hold_yaw = 1.25
+        sim._apply_setpoints()
+        np.testing.assert_array_equal(table.pos[0], [7.0, 8.0, 9.0])
+        np.testing.assert_array_equal(table.pos[1], before[1])
+        assert table.yaw[2] == 1.25 and table.has_pos.all() and table.has_vel.all()
+        assert sim.stats["rejected_setpoints"] == 1
+    finally:
+        sim.close()

@@ -66,3 +66,27 @@ def test_impairment_is_seeded_and_delays() -> None:
     imp = Impairment(0.0, 0.1)
     assert imp.submit(0.0, b"a") == [] and imp.due(0.05) == []
     assert imp.due(0.1) == [b"a"]
+
+
+def test_batched_datagrams_split_back_and_barriers_are_found_in_them(tmp_path: Path) -> None:
+    from bridge.transport import barriers_only, holds_barrier, packets_of
+    from mission.link_protocol import MAX_DATAGRAM_BYTES, batch_datagrams
+
+    hb = encode(mavlink2.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3))
+    barrier = encode(mavlink2.MAVLink_named_value_int_message(0, BARRIER_NAME.encode(), 3))
+    other = encode(mavlink2.MAVLink_named_value_int_message(0, b"OTHER", 3))
+    packets = [hb, other] * 40 + [barrier]  # more than one datagram's worth
+    datagrams = batch_datagrams(packets)
+    assert len(datagrams) > 1 and all(len(d) <= MAX_DATAGRAM_BYTES for d in datagrams)
+    assert b"".join(datagrams) == b"".join(packets)
+    split = [p for d in datagrams for p in (packets_of(d) or [])]
+    assert split == packets
+    assert datagrams[-1].endswith(barrier)
+    assert holds_barrier(datagrams[-1]) and not any(holds_barrier(d) for d in datagrams[:-1])
+    assert barriers_only(hb + barrier + other) == barrier and barriers_only(hb + other) == b""
+    assert packets_of(hb[:-1]) is None and packets_of(b"\x00" + hb) is None
+    w = TlogWriter(tmp_path / "m.tlog")
+    w.write_many(7, [hb, barrier])
+    w.close()
+    stamp = struct.pack(">Q", FIXED_EPOCH_UNIX_S * 1_000_000 + 7)
+    assert (tmp_path / "m.tlog").read_bytes() == stamp + hb + stamp + barrier and w.packets == 2
