@@ -269,7 +269,8 @@ def test_hand_packed_telemetry_is_byte_identical_to_pymavlink(flavour: str) -> N
                 if k % 20 == 3
                 else TypeMask.VELOCITY_ONLY
             )
-            mav.send(setpoint(tuple(rng.uniform(-50, 50, 3)), mask, yaw))  # type: ignore[arg-type]
+            x, y, z = rng.uniform(-50, 50, 3).tolist()
+            mav.send(setpoint((x, y, z), mask, yaw))
             pkt = sink.data.pop()
             for v in (fast, ref):
                 v.receive_bytes(pkt, now)

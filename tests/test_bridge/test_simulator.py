@@ -252,7 +252,12 @@ def test_one_datagram_per_vehicle_and_tick_each_way_barrier_last(tmp_path: Path)
         sent: list[bytes] = []
         sock = sim._sockets[0]
         send = sock.send
-        sock.send = lambda d: (sent.append(d), send(d))[1]  # type: ignore[method-assign]
+
+        def record(data: bytes) -> None:
+            sent.append(data)
+            send(data)
+
+        sock.send = record  # type: ignore[method-assign]
         link.send_setpoints(goal, None, np.zeros(n))
         sim.tick()
         link.receive()
@@ -275,7 +280,7 @@ def test_one_datagram_per_vehicle_and_tick_each_way_barrier_last(tmp_path: Path)
 
 def decode_all(packets: list[bytes]) -> list[mavlink2.MAVLink_message]:
     parser = mavlink2.MAVLink(None)
-    out = []
+    out: list[mavlink2.MAVLink_message] = []
     for p in packets:
         out.extend(parser.parse_buffer(p) or [])
     return out
