@@ -37,6 +37,7 @@ from mission.formation import (
     parking_spots,
     slot_directions,
 )
+from mission.guidance import Avoidance
 from mission.radio import Radio
 from mission.search import (
     CoverageGrid,
@@ -134,6 +135,21 @@ class MissionConfig:
         Target behaviour, see :mod:`mission.targets`.
     dt_s : float
         Mission period [s] (used for the first tick).
+    approach_gain_per_s, approach_decel_mps2 : float
+        A UAV flying to a goal g moving at g' is commanded ``g' + min(K d, sqrt(2 a d)) e``
+        (d the distance, e its direction): a linear approach of gain K [1/s] near the goal and,
+        with a given, a braking curve of deceleration a [m/s^2] farther out (2.5 m/s^2 stops
+        the closed-loop overshoot of the slots; None, the default, keeps the linear law: ``K d``).
+    setpoint_radius_m, setpoint_lead_s : float
+        A team member (leader included) farther than the radius [m] from its position setpoint
+        is sent ``pos + vel_sp * lead`` [s] instead: it tracks the velocity command (searchers
+        on a search leg keep the leg's goal).
+    estimate_horizon_s : float
+        A target estimate is extrapolated with its velocity for at most this long after its
+        observation, then held (velocity zero) [s].
+    capture_fresh_s : float
+        A member counts as on its slot, and the leader declares a capture, only with an
+        observation of the target at most this old [s] (no capture on a stale estimate).
     """
 
     roles: tuple[str, ...]
@@ -185,6 +201,9 @@ class MissionConfig:
     herd_alpha_max: float = 0.35
     herd_saturation_m: float = 10.0
     approach_gain_per_s: float = 1.5
+    approach_decel_mps2: float | None = None
+    setpoint_radius_m: float = 2.0
+    setpoint_lead_s: float = 0.05
     park_radius_m: float = 1.0
     park_hold_s: float = 5.0
     rebroadcast_s: float = 1.0
@@ -193,6 +212,8 @@ class MissionConfig:
     offer_retries: int = 5
     member_timeout_s: float = 5.0
     lost_track_s: float = 30.0
+    estimate_horizon_s: float = 1.0
+    capture_fresh_s: float = 0.5
     ground_clearance_m: float = 1.0
 
     @property
@@ -381,8 +402,11 @@ class Mission:
             if member in self._member:
                 self._member_step(t_s, member, pos)
         des_p, des_v = self._desired(t_s, dt, pos, vel)
+        if isinstance(self._avoid, Avoidance):
+            self._avoid.set_silent(~self._alive)
         if self._avoid is not None:
             des_p, des_v = self._avoid(pos, vel, des_p, des_v)
+        des_p = self._velocity_tracking(pos, des_p, des_v)
         return Setpoints(
             np.asarray(des_p, dtype=np.float64),
             np.asarray(des_v, dtype=np.float64),
@@ -515,11 +539,26 @@ class Mission:
         self._radio.send(t_s, src, dst, {"src": src, **msg})
 
     def _estimate(self, i: int, j: int, t_s: float) -> tuple[FloatArray, FloatArray] | None:
+        """Agent ``i``'s estimate of target ``j`` at ``t_s``: position and velocity.
+
+        The last observation extrapolated with its velocity for at most ``estimate_horizon_s``;
+        an older one is held where that left it, at zero velocity (a team that lost the track
+        does not chase a ghost flying on at the last velocity).
+        """
         e = self._est[i].get(j)
         if e is None:
             return None
         p, v, t_obs = e
-        return p + v * (t_s - t_obs), v
+        age = max(t_s - t_obs, 0.0)
+        horizon = self.cfg.estimate_horizon_s
+        if age <= horizon:
+            return p + v * age, v
+        return p + v * horizon, np.zeros(3)
+
+    def _observed_recently(self, i: int, j: int, t_s: float) -> bool:
+        """Whether agent ``i`` holds an observation of ``j`` at most ``capture_fresh_s`` old."""
+        e = self._est[i].get(j)
+        return e is not None and t_s - e[2] <= self.cfg.capture_fresh_s
 
     def _store(self, i: int, j: int, p: FloatArray, v: FloatArray, t_obs: float) -> None:
         old = self._est[i].get(j)
@@ -787,13 +826,17 @@ class Mission:
                     self._log(t_s, "offer", uav=u, target=j, leader=i, cost=lead.bids[u][0])
         # Own status and the capture / parking judgement.
         goal = self._team_slot_goal(i, j, 0, lead.phase, t_s)
-        ok = goal is not None and np.linalg.norm(pos[i] - goal[0]) <= cfg.capture_tolerance_m
+        ok = (
+            goal is not None
+            and self._observed_recently(i, j, t_s)
+            and np.linalg.norm(pos[i] - goal[0]) <= cfg.capture_tolerance_m
+        )
         if not ok:
             lead.ok_since[i] = None
         elif lead.ok_since.get(i) is None:
             lead.ok_since[i] = t_s
         complete = len(lead.members) == cfg.team_size
-        if lead.phase == Phase.PURSUING and complete:
+        if lead.phase == Phase.PURSUING and complete and self._observed_recently(i, j, t_s):
             since = [lead.ok_since.get(u) for u in lead.members]
             if all(s is not None and t_s - s >= cfg.capture_hold_s for s in since):
                 lead.phase = Phase.HERDING
@@ -831,7 +874,11 @@ class Mission:
         if mem.slot is None:
             return
         goal = self._team_slot_goal(i, mem.target, mem.slot, mem.phase, t_s)
-        ok = goal is not None and np.linalg.norm(pos[i] - goal[0]) <= self.cfg.capture_tolerance_m
+        ok = (
+            goal is not None
+            and self._observed_recently(i, mem.target, t_s)
+            and np.linalg.norm(pos[i] - goal[0]) <= self.cfg.capture_tolerance_m
+        )
         self._send(t_s, i, mem.leader, type="status", target=mem.target, ok=bool(ok),
                    t_ok=t_s)  # fmt: skip
 
@@ -927,8 +974,16 @@ class Mission:
             for k, i in enumerate(searching):
                 goals[i] = (sp[k], sv[k])
         k_p = cfg.approach_gain_per_s
+        a_app = cfg.approach_decel_mps2
         for i, (goal, goal_v) in goals.items():
-            v = goal_v + k_p * (goal - pos[i])
+            err = goal - pos[i]
+            dist = float(np.linalg.norm(err))
+            # Linear near the goal, a braking curve farther out: the UAV can always stop on a
+            # (moving) slot instead of flying through it at top speed.
+            speed = k_p * dist
+            if a_app is not None:
+                speed = min(speed, float(np.sqrt(2.0 * a_app * dist)))
+            v = goal_v + (err / dist * speed if dist > 1e-9 else 0.0)
             des_p[i] = goal
             des_v[i] = _sat(v, float(self._vmax[i]))
         self._target_setpoints(dt, pos, des_p, des_v)
@@ -936,6 +991,26 @@ class Mission:
         des_p[silent] = pos[silent]
         des_v[silent] = 0.0
         return des_p, des_v
+
+    def _velocity_tracking(
+        self, pos: FloatArray, pos_sp: FloatArray, vel_sp: FloatArray
+    ) -> FloatArray:
+        """Team members farther than ``setpoint_radius_m`` from their position setpoint get one
+        a lead time along their velocity command instead.
+
+        An autopilot tracking a position setpoint plus a velocity feed-forward settles at the
+        feed-forward plus a position-error term: a slot 10 m away is approached far faster than
+        commanded and overshot (in closed loop by 10-20 m at 12-16 m/s). A setpoint one lead
+        time ahead makes it track the commanded velocity (the braking curve); near the goal the
+        goal itself is sent, for the final convergence.
+        """
+        out = np.array(pos_sp, dtype=np.float64, copy=True)
+        ids = np.array(sorted(set(self._lead) | set(self._member)), dtype=np.intp)
+        ids = ids[self._alive[ids]]
+        gap = np.linalg.norm(out[ids] - pos[ids], axis=1)
+        far = ids[gap > self.cfg.setpoint_radius_m]
+        out[far] = pos[far] + vel_sp[far] * self.cfg.setpoint_lead_s
+        return out
 
     def _search_setpoints(
         self, ids: list[int], dt: float, pos: FloatArray

@@ -131,6 +131,18 @@ class AvoidanceParams:
         turn, not to brake) is capped so that the braking the measured closing speed needs keeps
         its share of the acceleration. A vehicle that cannot stop in time any more gets a command
         that differs from its velocity only along the normal: all of its tilt goes into braking.
+    target_standoff_m : float or None
+        Centre distance at which the clearance between a cooperating vehicle (a searcher) and a
+        non-cooperating one (a target) is 0 ("safe") [m]; such a pair's braking constraint and
+        APF act on ``centre distance - target_standoff_m`` instead of the body radii plus
+        ``margin_m``, and no side step is added. Searchers must come to the 3 m detection
+        radius and sit at rho* = 3 m: the paper's rho0 (1.2 m) is the default scale, 1.5 m
+        keeps 0.9 m above the sum of the body radii. None: as any other pair.
+    target_rho0_m : float or None
+        Influence radius of the APF of a searcher-target pair, beyond the stand-off and fixed
+        (not grown with the closing speed; "safe") [m]. The braking constraint on the relative
+        closing speed carries the safety; a repulsion reaching out tens of metres would stop a
+        pursuer from closing on a target at all. None: ``rho0_m``.
     """
 
     k_att: float = 1.0
@@ -152,6 +164,8 @@ class AvoidanceParams:
     sidestep_gain: float = 0.5
     ground_z_m: float | None = 0.0
     brake_priority: bool = True
+    target_standoff_m: float | None = 1.5
+    target_rho0_m: float | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in ("paper", "safe"):
@@ -164,6 +178,10 @@ class AvoidanceParams:
             raise ValueError("brake_fraction: expected a value in (0, 1]")
         if self.repulsion_speed_fraction is not None and self.repulsion_speed_fraction < 0:
             raise ValueError("repulsion_speed_fraction: expected a non-negative value or None")
+        if self.target_standoff_m is not None and self.target_standoff_m <= 0:
+            raise ValueError("target_standoff_m: expected a positive distance or None")
+        if self.target_rho0_m is not None and self.target_rho0_m <= 0:
+            raise ValueError("target_rho0_m: expected a positive distance or None")
 
 
 def stopping_distance(
@@ -291,6 +309,18 @@ class Avoidance:
         self._plane_pad = np.array(pads, dtype=np.float64)
         self.last_active = np.zeros(self.n, dtype=bool)
         self._last_cmd = np.zeros((self.n, 3))
+        self.silent = np.zeros(self.n, dtype=bool)
+
+    def set_silent(self, silent: NDArray[np.bool_]) -> None:
+        """Mark vehicles whose link went silent, shape (n,) bool: they no longer yield.
+
+        A silent cooperating vehicle is from then on treated like a target (a moving obstacle
+        that does not brake for the others), so nobody counts on it taking half a constraint.
+        """
+        mask = np.asarray(silent, dtype=bool)
+        if mask.shape != (self.n,):
+            raise ValueError(f"silent: expected shape ({self.n},), got {mask.shape}")
+        self.silent = mask.copy()
 
     def __call__(
         self,
@@ -322,18 +352,22 @@ class Avoidance:
         v_des = check_shape("desired_vel", desired_vel, (n, 3))
         prm = self.params
         self.world.update(p)
-        veh, other, away, dist, clearance, vq, offset, decel, shared, apf = self._obstacle_rows(
-            p, v
+        veh, other, away, dist, clearance, vq, offset, decel, shared, apf, mixed = (
+            self._obstacle_rows(p, v)
         )
 
         closing = -np.einsum("ij,ij->i", away, v[veh] - vq)
         if self.safe:
             rho0 = prm.rho0_m + stopping_distance(closing, decel, self.tau_s)
+            # A vehicle closing on a target is under avoidance (braking constraint, lead-time
+            # setpoints) from the same closing-speed radius; only its APF stays local.
+            influenced = apf & (clearance <= rho0)
+            rho0 = np.where(mixed, prm.target_rho0_m or prm.rho0_m, rho0)
             cap = prm.distance_factor_cap_m
         else:
             rho0 = np.full(veh.shape, prm.rho0_m)
             cap = None
-        influenced = apf & (clearance <= rho0)
+            influenced = apf & (clearance <= rho0)
 
         # The APF rows (buildings, vehicles): q itself, or mirrored for a centre inside a building.
         # Only rows at most rho0 away can feel a force (eq. 31 is exactly 0 outside; the slack
@@ -385,7 +419,7 @@ class Avoidance:
             # around each other the same way, and a symmetric jam becomes a roundabout.
             side = np.zeros_like(toward)
             side[:, 0], side[:, 1] = toward[:, 1], -toward[:, 0]
-            side *= (prm.sidestep_gain * apf)[:, None]
+            side *= (prm.sidestep_gain * (apf & ~mixed))[:, None]
             for k in range(prm.projection_passes):
                 last = k == prm.projection_passes - 1
                 step = away if last else away + side
@@ -405,7 +439,9 @@ class Avoidance:
                 room = clearance - w_m * self.tau_s
                 a_full = decel / prm.brake_fraction
                 share = np.where(room > 0.0, w_m**2 / (2.0 * a_full * np.maximum(room, 1e-9)), 1.0)
-                share = np.clip(share, 0.0, 1.0)
+                # Only horizontal braking costs tilt: the vertical part is the thrust's (the
+                # ground, the ceiling, a vehicle straight above or below leave the tilt free).
+                share = np.clip(share * np.linalg.norm(toward[:, :2], axis=1), 0.0, 1.0)
                 ratio = np.sqrt(1.0 - share**2) / np.maximum(share, 1e-9)
                 _brake_pass(v_cmd, v, live, veh, toward, ratio)
                 _project_pass(v_cmd, live, veh, toward, bound, away, binding)
@@ -432,14 +468,16 @@ class Avoidance:
         FloatArray,
         NDArray[np.bool_],
         NDArray[np.bool_],
+        NDArray[np.bool_],
     ]:
         """One row per (vehicle, obstacle) in reach.
 
         Returns the vehicle index (k,), the other vehicle's index (k,) (the vehicle itself for
         buildings, the ground and the walls), the unit normal away from the obstacle (k, 3), the
         centre distance (k,), the clearance (k,), the obstacle velocity (k, 3), the offset
-        (radii + margin) (k,), the planning deceleration (k,), the reciprocal flag (k,) and the
-        APF flag (k,) (False for the ground and the walls: braking constraints only).
+        (radii + margin, or the stand-off of a searcher-target pair) (k,), the planning
+        deceleration (k,), the reciprocal flag (k,), the APF flag (k,) (False for the ground and
+        the walls: braking constraints only) and the searcher-target flag (k,).
         """
         # A vehicle faster than its rated top speed widens the reach (quantised to 10 m so that
         # the broad phase keeps a few cached managers).
@@ -461,15 +499,26 @@ class Avoidance:
         i, j, _ = self.world.vehicle_pairs_within(reach_p)
         src = np.concatenate([i, j])
         dst = np.concatenate([j, i])
+        coop = self.cooperative & ~self.silent
+        standoff = self.safe and self.params.target_standoff_m is not None
+        if standoff:
+            # A non-cooperating vehicle (a target, a silent UAV) does not yield to the
+            # cooperating ones: they take the whole constraint against it.
+            keep = coop[src] | ~coop[dst]
+            src, dst = src[keep], dst[keep]
         veh = np.concatenate([vb, src]).astype(np.intp)
         other = np.concatenate([vb, dst]).astype(np.intp)
         q = np.concatenate([qb, p[dst]])
         vq = np.concatenate([np.zeros_like(qb), v[dst]])
         pair_offset = self.body_radius_m[src] + self.body_radius_m[dst] + self.margin_m
+        mixed_pair = (coop[src] != coop[dst]) & standoff
         if not self.safe:
             pair_offset = np.zeros(src.shape)
+        elif standoff:
+            pair_offset = np.where(mixed_pair, self.params.target_standoff_m, pair_offset)
+        mixed = np.concatenate([np.zeros(vb.shape, dtype=bool), mixed_pair])
         offset = np.concatenate([self.offset_building[vb], pair_offset])
-        shared_pair = self.cooperative[src] & self.cooperative[dst]
+        shared_pair = coop[src] & coop[dst]
         shared = np.concatenate([np.zeros(vb.shape, dtype=bool), shared_pair])
         signed = np.concatenate([np.where(db < 0.0, -1.0, 1.0), np.ones(src.shape)])
         r = p[veh] - q
@@ -495,8 +544,9 @@ class Avoidance:
             offset = np.concatenate([offset, pad])
             shared = np.concatenate([shared, np.zeros(pv.size, dtype=bool)])
             apf = np.concatenate([apf, np.zeros(pv.size, dtype=bool)])
+            mixed = np.concatenate([mixed, np.zeros(pv.size, dtype=bool)])
         decel = np.where(shared, 2.0 * self.decel_mps2, self.decel_mps2)
-        return veh, other, away, dist, clearance, vq, offset, decel, shared, apf
+        return veh, other, away, dist, clearance, vq, offset, decel, shared, apf, mixed
 
 
 def _first_per_vehicle(hits: np.ndarray, who: np.ndarray) -> np.ndarray:

@@ -12,9 +12,11 @@ The paper gives no target behaviour; ours (all parameters in :class:`TargetParam
   so one pursuer at R/2 alone already gives the full flee speed v_f, and a pursuer at the
   encirclement radius pushes harder the closer it is (the target settles where the pushes
   balance, inside a balanced formation). ``sat`` caps the norm.
-* Any velocity component that would leave the arena (shrunk by ``margin_m``) or go below
-  ``alt_min_m`` is removed; the speed never exceeds ``min(v_f, max_speed)`` fleeing or
-  ``min(wander, max_speed)`` wandering.
+* The velocity component toward a bound of the arena (shrunk by ``margin_m``) or toward
+  ``alt_min_m`` is at most ``boundary_gain_per_s`` times the distance to it, and a target
+  outside is led back in at that rate: a target fleeing down from a pursuer above slows to a
+  stop at ``alt_min_m`` (a hard cut-off left it falling on through the autopilot's lag). The
+  speed never exceeds ``min(v_f, max_speed)`` fleeing or ``min(wander, max_speed)`` wandering.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ class TargetParams:
     alt_max_m: float = 40.0
     margin_m: float = 2.0
     arrive_m: float = 1.0
+    boundary_gain_per_s: float = 1.5
 
 
 def draw_waypoints(
@@ -162,12 +165,15 @@ def target_velocity(
     to_wp = wp - pt
     v_wander = _saturate(to_wp, min(params.wander_speed_mps, params.max_speed_mps))
     v = np.where(sensed[:, None], v_flee, v_wander)
-    # Fleeing may leave the wander altitude band but never the arena or the minimum altitude.
+    # Fleeing may leave the wander altitude band but never the arena or the minimum altitude:
+    # the speed toward a bound is at most k times the distance to it (a target slows down
+    # before it gets there and is led back in when it is outside).
     lo_hard, _ = flight_box(arena_min_enu_m, arena_max_enu_m, params)
     hi_hard = check_shape("arena_max_enu_m", arena_max_enu_m, (3,)) - params.margin_m
-    v = np.where((pt <= lo_hard) & (v < 0.0), 0.0, v)
-    v = np.where((pt >= hi_hard) & (v > 0.0), 0.0, v)
-    return v, sensed
+    k = params.boundary_gain_per_s
+    v = np.minimum(np.maximum(v, -k * (pt - lo_hard)), k * (hi_hard - pt))
+    cap = min(max(params.flee_speed_mps, params.wander_speed_mps), params.max_speed_mps)
+    return _saturate(v, cap), sensed
 
 
 def _saturate(v: FloatArray, limit: float) -> FloatArray:

@@ -357,3 +357,18 @@ def test_projection_pass_matches_a_sequential_scan_per_vehicle() -> None:
             b_ref[r] = True
     np.testing.assert_allclose(v_fast, v_ref, rtol=0, atol=1e-12)
     assert (b_fast == b_ref).all() and moved == bool(b_ref.any()) and b_ref.sum() >= 5
+
+
+def test_searcher_reaches_a_slot_at_detection_range_of_a_target() -> None:
+    """The stand-off: a UAV comes to 3 m of a target (detection radius, rho*) and stops there,
+    and one aimed at the target's centre stops near the stand-off, never in contact."""
+    coop = np.array([True, False])
+    target = np.array([60.0, 0.0, 10.0])
+    for goal_off, lo, hi in (([-3.0, 0.0, 0.0], 2.7, 3.3), ([0.0, 0.0, 0.0], 1.2, 2.0)):
+        avoid = make(2, np.zeros((0, 4)), cooperative=coop)
+        pos = np.array([[0.0, 0.0, 10.0], target])
+        goal = np.array([target + goal_off, target])
+        traj, min_pair, _ = fly(avoid, pos, np.zeros((2, 3)), goal, 25.0, np.zeros((0, 4)))
+        final = float(np.linalg.norm(traj[-1, 0] - traj[-1, 1]))
+        assert lo <= final <= hi, (goal_off, final)
+        assert min_pair > 1.0

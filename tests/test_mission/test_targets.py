@@ -90,3 +90,18 @@ def test_wander_waypoints_and_legs_keep_clear_of_buildings():
         draw_waypoints(5, lo, hi, TargetParams(), np.random.default_rng(1)),
         draw_waypoints(5, lo, hi, TargetParams(), np.random.default_rng(1), None, 5.0, start),
     )
+
+
+def test_target_fleeing_down_stops_at_the_floor_and_is_led_back_up():
+    params = TargetParams()
+    lo_z = params.alt_min_m
+    p = np.array([[100.0, 100.0, 12.0]])
+    zs = []
+    for _ in range(200):  # a pursuer 2 m straight above all the way down
+        v, _ = target_velocity(p, p.copy(), p + np.array([0.0, 0.0, 2.0]), LO, HI, params)
+        p = p + v * 0.05
+        zs.append(p[0, 2])
+    assert min(zs) >= lo_z - 1e-9 and zs[-1] < lo_z + 0.05
+    below = np.array([[100.0, 100.0, 1.0]])
+    v, _ = target_velocity(below, below.copy(), np.zeros((0, 3)), LO, HI, params)
+    assert v[0, 2] > 0.0
