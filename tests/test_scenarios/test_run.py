@@ -47,21 +47,29 @@ def test_small_scenario_captured_herded_no_collision(
     assert on_disk["success"] is True and on_disk["complete"] is True
 
 
-def test_run_folder_files_are_complete(small_run: tuple[dict[str, Any], Path]) -> None:
-    summary, out = small_run
-    ts = read_timeseries(out)
+def test_run_folder_files_are_complete(tmp_path: Path) -> None:
+    # the target starts inside uav1's detection radius: detection and allocation come at once
+    text = SMALL.replace("start_enu_m = [12.0, 0.0, 10.0]", "start_enu_m = [-11.5, -2.0, 10.0]")
+    assert text != SMALL
+    scn = loads(text, source="near.toml", overrides=["timing.duration_s=10"])
+    summary = run(scn, out_dir=tmp_path)
+    assert summary["complete"], summary.get("error")
+    ts = read_timeseries(tmp_path)
     assert ts["names"] == ["uav1", "uav2", "uav3", "uav4", "target1"]
-    assert ts["t_s"][-1] == pytest.approx(summary["sim_time_s"], abs=0.2)
-    kinds = {e["kind"] for e in read_events(out)}
-    assert {"detected", "assigned"} <= kinds, kinds
+    assert ts["t_s"][-1] == pytest.approx(summary["sim_time_s"], abs=0.06)
+    kinds = {e["kind"] for e in read_events(tmp_path)}
+    assert {"detected", "assigned", "team_complete"} <= kinds, kinds
+    (t,) = summary["targets"]
+    assert t["detected_s"] is not None and t["detected_s"] < 1.0
+    assert len(t["members"]) == 4 and t["leader"] == "uav1"
     from pymavlink import mavutil
 
-    log = mavutil.mavlink_connection(str(out / "mavlink.tlog"))
+    log = mavutil.mavlink_connection(str(tmp_path / "mavlink.tlog"))
     types = set()
     while (m := log.recv_match()) is not None:
         types.add(m.get_type())
     assert {"HEARTBEAT", "LOCAL_POSITION_NED", "SET_POSITION_TARGET_LOCAL_NED"} <= types
-    assert (out / "scenario.toml").exists()
+    assert (tmp_path / "scenario.toml").exists()
 
 
 def test_same_seed_same_summary_different_seed_differs(tmp_path: Path) -> None:
