@@ -11,6 +11,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from scenarios.loader import loads
@@ -126,3 +127,51 @@ def test_signal_keeps_complete_readable_results(tmp_path: Path, sig: int, code: 
         n += 1
     assert n > 100
     read_events(out)  # parses (a torn last line would be skipped, not raise)
+
+
+def test_silent_member_fails_safe_and_the_spare_takes_its_slot(tmp_path: Path) -> None:
+    """spare-searcher: uav2's link goes silent at 60 s; it holds then lands (failsafe), the
+    mission notices and gives its slot to the spare, and the decision log says so."""
+    from scenarios.loader import builtin, load
+
+    scn = load(builtin("spare-searcher"), overrides=["timing.duration_s=90"])
+    summary = run(scn, out_dir=tmp_path, physics="fmu")
+    assert summary["complete"], summary.get("error")
+    events = read_events(tmp_path)
+    fault = [e for e in events if e["kind"] == "fault"]
+    assert fault and fault[0]["vehicle"] == "uav2" and fault[0]["t_s"] == pytest.approx(60.0)
+    uav2 = scn.index_of("uav2")
+    lost = [e for e in events if e["kind"] == "lost_member" and e.get("uav") == uav2]
+    assert lost, [e["kind"] for e in events][-20:]
+    assert 60.0 < lost[0]["t_s"] < 63.0
+    # the slot goes to a searcher that was not in the team before
+    joined = [e for e in events if e["kind"] in ("assigned", "reassigned") and e["t_s"] > 60.0]
+    assert any(e.get("uav") != uav2 for e in joined), joined
+    # the silent vehicle failed safe: it stopped flying offboard and came down
+    ts = read_timeseries(tmp_path)
+    assert ts["modes"][-1, uav2] != "OFFBOARD"
+    k60 = int(np.searchsorted(ts["t_s"], 60.0))
+    assert ts["states"][-1, uav2, 2] < ts["states"][k60, uav2, 2] - 1.0
+
+
+@pytest.mark.slow
+def test_paper_scenario_completes_with_lossy_links_and_radio(tmp_path: Path) -> None:
+    """20 % loss and 100 ms latency on the MAVLink links and on the agents' radio: the paper
+    scenario still runs to its end with no collision."""
+    from scenarios.loader import builtin, load
+
+    scn = load(
+        builtin("paper-table4"),
+        overrides=[
+            "link.loss=0.2",
+            "link.latency_s=0.1",
+            "mission.radio_loss=0.2",
+            "mission.radio_latency_s=0.1",
+            "output.plots=false",
+        ],
+    )
+    summary = run(scn, out_dir=tmp_path)
+    assert summary["complete"], summary.get("error")
+    assert summary["stopped_by"] in ("duration", "all targets herded")
+    assert summary["collisions"] == 0, summary["collision_events"][:3]
+    assert summary["mavlink"]["dropped_by_loss"] > 0
