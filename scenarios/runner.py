@@ -27,7 +27,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from mission.fleet import POS, FloatArray
+from mission.fleet import FloatArray
 from scenarios.loader import ScenarioError, dump, load, resolve_signing_key, with_overrides
 from scenarios.results import RunWriter
 from scenarios.schema import Scenario
@@ -623,8 +623,3 @@ def fly(
         writer.summary(summary)
         writer.close()
     return summary
-
-
-def initial_positions(scn: Scenario) -> FloatArray:
-    """Start positions (n, 3) ENU [m] (a convenience for tests and plots)."""
-    return scn.start_state()[:, POS]
