@@ -54,7 +54,13 @@ from mission.search import (
     spread_along_path,
     staleness_value,
 )
-from mission.targets import TargetParams, draw_waypoints, flight_box, target_velocity
+from mission.targets import (
+    TargetParams,
+    draw_waypoints,
+    flight_box,
+    rate_limit,
+    target_velocity,
+)
 from mission.teams import Phase, TeamInfo
 
 AvoidFn = Callable[[FloatArray, FloatArray, FloatArray, FloatArray], tuple[FloatArray, FloatArray]]
@@ -132,7 +138,9 @@ class MissionConfig:
     search_speed_mps : float or None
         Patrol speed (default each searcher's max speed).
     target_* : float
-        Target behaviour, see :mod:`mission.targets`.
+        Target behaviour, see :mod:`mission.targets` (``target_accel_mps2``: the rate limit
+        of the commanded velocity [m/s^2]). ``target_margin_m`` (None: rho* + 2 m,
+        see :meth:`target_margin`) keeps targets that far from the walls and the ceiling.
     dt_s : float
         Mission period [s] (used for the first tick).
     approach_gain_per_s, approach_decel_mps2 : float
@@ -190,11 +198,13 @@ class MissionConfig:
     rake_spacing_m: float | None = None
     sweep_half_width_m: float = 1.5
     search_speed_mps: float | None = None
-    target_sensing_range_m: float = 5.0
-    target_flee_speed_mps: float = 8.0
-    target_wander_speed_mps: float = 4.0
+    target_sensing_range_m: float = 4.0
+    target_flee_speed_mps: float = 3.0
+    target_wander_speed_mps: float = 1.5
     target_alt_min_m: float = 4.0
     target_alt_max_m: float = 40.0
+    target_margin_m: float | None = None
+    target_accel_mps2: float = 1.0
     dt_s: float = 0.05
     slot_k_deg: tuple[float, ...] = field(default_factory=_tetra_k)
     slot_m_deg: tuple[float, ...] = (0.0, 0.0, 120.0, 240.0)
@@ -215,6 +225,13 @@ class MissionConfig:
     estimate_horizon_s: float = 1.0
     capture_fresh_s: float = 0.5
     ground_clearance_m: float = 1.0
+
+    def target_margin(self) -> float:
+        """Distance the targets keep from the walls and the ceiling [m]: room for the
+        formation (rho*) plus 2 m, so no slot lies outside the arena (default)."""
+        if self.target_margin_m is not None:
+            return float(self.target_margin_m)
+        return float(self.rho_star_m + 2.0)
 
     @property
     def weights(self) -> CostWeights:
@@ -315,6 +332,8 @@ class Mission:
                 max_speed_mps=float(self._vmax[j]),
                 alt_min_m=cfg.target_alt_min_m,
                 alt_max_m=cfg.target_alt_max_m,
+                margin_m=cfg.target_margin(),
+                max_accel_mps2=cfg.target_accel_mps2,
             )
             for j in self.targets
         ]
@@ -358,6 +377,7 @@ class Mission:
         self._tclear = self._clear + cfg.rho_star_m
         self._twp: FloatArray = np.zeros((len(self.targets), 3))
         self._carrot: FloatArray | None = None
+        self._tvel: FloatArray = np.zeros((len(self.targets), 3))
 
     # ------------------------------------------------------------------ public API
 
@@ -479,7 +499,9 @@ class Mission:
     def _search_box(self) -> tuple[FloatArray, FloatArray]:
         """Where targets can be: the targets' flight box (lanes start half a spacing inside)."""
         params = TargetParams(
-            alt_min_m=self.cfg.target_alt_min_m, alt_max_m=self.cfg.target_alt_max_m
+            alt_min_m=self.cfg.target_alt_min_m,
+            alt_max_m=self.cfg.target_alt_max_m,
+            margin_m=self.cfg.target_margin(),
         )
         lo, hi = flight_box(self._lo, self._hi, params)
         lo[2] = max(lo[2], self._lo[2] + self.cfg.ground_clearance_m)
@@ -1157,6 +1179,8 @@ class Mission:
                 self._twp[q] = draw_waypoints(1, self._lo, self._hi, params, self._rng,
                                               self._obst, self._tclear, pt[0])[0]  # fmt: skip
             v, _ = target_velocity(pt, self._twp[[q]], pursuers, self._lo, self._hi, params)
+            v = rate_limit(self._tvel[[q]], v, params.max_accel_mps2, dt)
+            self._tvel[q] = v[0]
             # A carrot that runs ahead at the commanded velocity, kept within 1 m of the target.
             c = self._carrot[q] + v[0] * dt
             off = c - pos[j]

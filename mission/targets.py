@@ -12,11 +12,16 @@ The paper gives no target behaviour; ours (all parameters in :class:`TargetParam
   so one pursuer at R/2 alone already gives the full flee speed v_f, and a pursuer at the
   encirclement radius pushes harder the closer it is (the target settles where the pushes
   balance, inside a balanced formation). ``sat`` caps the norm.
-* The velocity component toward a bound of the arena (shrunk by ``margin_m``) or toward
+* The velocity component toward a wall or the ceiling of the arena (shrunk by ``margin_m``;
+  the mission's default margin is rho* + 2 m, so every formation slot about a target stays
+  inside the arena) or toward
   ``alt_min_m`` is at most ``boundary_gain_per_s`` times the distance to it, and a target
   outside is led back in at that rate: a target fleeing down from a pursuer above slows to a
   stop at ``alt_min_m`` (a hard cut-off left it falling on through the autopilot's lag). The
   speed never exceeds ``min(v_f, max_speed)`` fleeing or ``min(wander, max_speed)`` wandering.
+* The commanded velocity changes at most at ``max_accel_mps2`` (:func:`rate_limit`): the flee
+  law swings the velocity by ``2 v_f / R`` per metre of formation error, and an unsmoothed
+  swing is faster than the members can follow through their autopilot's lag.
 """
 
 from __future__ import annotations
@@ -33,15 +38,16 @@ from mission.search import leg_points, outside_cylinders
 class TargetParams:
     """Behaviour parameters of the targets (SI units, ENU)."""
 
-    sensing_range_m: float = 5.0
-    flee_speed_mps: float = 8.0
-    wander_speed_mps: float = 4.0
+    sensing_range_m: float = 4.0
+    flee_speed_mps: float = 3.0
+    wander_speed_mps: float = 1.5
     max_speed_mps: float = 16.0
     alt_min_m: float = 4.0
     alt_max_m: float = 40.0
     margin_m: float = 2.0
     arrive_m: float = 1.0
     boundary_gain_per_s: float = 1.5
+    max_accel_mps2: float = 1.0
 
 
 def draw_waypoints(
@@ -81,10 +87,16 @@ def draw_waypoints(
 def flight_box(
     arena_min_enu_m: FloatArray, arena_max_enu_m: FloatArray, params: TargetParams
 ) -> tuple[FloatArray, FloatArray]:
-    """Lower and upper corner of the box the targets stay in, each shape (3,) [m]."""
+    """Lower and upper corner of the box the targets stay in, each shape (3,) [m].
+
+    The walls and the ceiling are ``margin_m`` in; the floor is ``alt_min_m`` (at least the
+    arena floor).
+    """
     lo = check_shape("arena_min_enu_m", arena_min_enu_m, (3,)) + params.margin_m
+    floor = lo[2] - params.margin_m
     hi = check_shape("arena_max_enu_m", arena_max_enu_m, (3,)) - params.margin_m
-    lo[2] = max(lo[2], params.alt_min_m)
+    # The floor is the minimum altitude (the margin is for the walls and the ceiling).
+    lo[2] = max(floor, params.alt_min_m)
     hi[2] = max(lo[2], min(hi[2], params.alt_max_m))
     return lo, hi
 
@@ -174,6 +186,21 @@ def target_velocity(
     v = np.minimum(np.maximum(v, -k * (pt - lo_hard)), k * (hi_hard - pt))
     cap = min(max(params.flee_speed_mps, params.wander_speed_mps), params.max_speed_mps)
     return _saturate(v, cap), sensed
+
+
+def rate_limit(
+    previous_enu: FloatArray, wanted_enu: FloatArray, max_accel_mps2: float, dt_s: float
+) -> FloatArray:
+    """The commanded velocity moved from ``previous_enu`` toward ``wanted_enu`` by at most
+    ``max_accel_mps2 * dt_s`` (norm of the change), shapes (q, 3) [m/s].
+
+    The flee response is smoothed this way: a target's velocity changes at most at
+    ``max_accel_mps2``, so the pursuers' formation error stays within what they can follow
+    through their autopilot's lag.
+    """
+    prev = check_shape("previous_enu", previous_enu, (None, 3))
+    want = check_shape("wanted_enu", wanted_enu, prev.shape)
+    return np.asarray(prev + _saturate(want - prev, max_accel_mps2 * dt_s), dtype=np.float64)
 
 
 def _saturate(v: FloatArray, limit: float) -> FloatArray:

@@ -216,13 +216,13 @@ class Mission(_Section, frozen=True):
     ] = "coverage"
     target_sensing_range_m: Annotated[
         NonNegative, Meta(description="Targets flee pursuers closer than this [m].")
-    ] = 5.0
+    ] = 4.0
     target_flee_speed_mps: Annotated[
         NonNegative, Meta(description="Flee speed of targets [m/s] (at most their max speed).")
-    ] = 8.0
+    ] = 3.0
     target_wander_speed_mps: Annotated[
         NonNegative, Meta(description="Wander speed of undisturbed targets [m/s].")
-    ] = 4.0
+    ] = 1.5
 
 
 class Link(_Section, frozen=True):

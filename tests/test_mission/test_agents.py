@@ -298,6 +298,8 @@ CLUSTER = [(100.0, 100.0, 20.0), (102.0, 100.0, 20.0), (100.0, 102.0, 20.0), (98
 
 
 def _sweep(seed=0, t_end=60.0, **kw):
+    # The map statistics below were measured on the flight box of a 2 m target margin.
+    kw.setdefault("target_margin_m", 2.0)
     cfg, x = make(CLUSTER, [], obstacles_m=TOWERS, **kw)
     m = Mission(cfg, np.random.default_rng(seed))
     goals, trace = [], []
@@ -376,7 +378,8 @@ def test_spare_searchers_go_back_to_searching_at_once():
     # bid, are not needed and keep sweeping: they head away from the target.
     near = [(100.0 + dx, 100.0 + dy, 20.0) for dx, dy in
             ((2.5, 0), (-5, 0), (0, 5), (0, -5), (9, 0), (-9, 0))]  # fmt: skip
-    cfg, x = make(near, [(100.0, 100.0, 20.0)])
+    # (The coverage legs of seed 0 were checked on the flight box of a 2 m target margin.)
+    cfg, x = make(near, [(100.0, 100.0, 20.0)], target_margin_m=2.0)
     m = Mission(cfg, np.random.default_rng(0))
     events, _ = run(m, cfg, x, 3.0, until=lambda ev: first(ev, "team_complete") is not None)
     done = first(events, "team_complete")
