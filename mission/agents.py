@@ -201,7 +201,7 @@ class MissionConfig:
     target_sensing_range_m: float = 4.0
     target_flee_speed_mps: float = 3.0
     target_wander_speed_mps: float = 1.5
-    target_alt_min_m: float = 4.0
+    target_alt_min_m: float = 5.0
     target_alt_max_m: float = 40.0
     target_margin_m: float | None = None
     target_accel_mps2: float = 1.0

@@ -42,7 +42,7 @@ class TargetParams:
     flee_speed_mps: float = 3.0
     wander_speed_mps: float = 1.5
     max_speed_mps: float = 16.0
-    alt_min_m: float = 4.0
+    alt_min_m: float = 5.0
     alt_max_m: float = 40.0
     margin_m: float = 2.0
     arrive_m: float = 1.0
