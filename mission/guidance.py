@@ -154,7 +154,7 @@ class AvoidanceParams:
     margin_m: float = 0.3
     max_accel_mps2: float = G_MPS2 * float(np.tan(MAX_TILT_RAD))
     brake_fraction: float = 0.7
-    response_time_s: float = 0.5
+    response_time_s: float = 0.8
     distance_factor_cap_m: float | None = 5.0
     projection_passes: int = 6
     lead_time_s: float | None = None

@@ -270,8 +270,8 @@ TABLE_IV_TARGETS = [(29.31, 144.83, 9.94), (191.43, 147.49, 33.53)]
 
 @pytest.mark.slow
 def test_table_iv_captures_and_parks_both_targets():
-    # Seed 0 (coverage map): detections at 91.4 and 458.6 s, captures at 98.9 and 466.4 s,
-    # parked 135.4 and 501.0 s.
+    # Seed 0 (coverage map): detections at 128.8 and 508.3 s, captures at 137.8 and 514.5 s,
+    # parked 304.1 and 636.1 s (the 3 m/s flee speed herds at about 1.2 m/s).
     cfg, x = make(TABLE_IV_SEARCHERS, TABLE_IV_TARGETS)
     m = Mission(cfg, np.random.default_rng(0))
 
@@ -279,7 +279,7 @@ def test_table_iv_captures_and_parks_both_targets():
         return sum(e["kind"] == "parked" for e in ev) == 2
 
     events, t = run(m, cfg, x, 1200.0, until=until)
-    assert t < 600.0
+    assert t < 900.0
     assert len([e for e in events if e["kind"] == "captured"]) == 2
     parked = [e for e in events if e["kind"] == "parked"]
     assert len(parked) == 2, [(e["t_s"], e["kind"]) for e in events if e["kind"] != "bid"]
