@@ -2,8 +2,17 @@
 
 import numpy as np
 
+from mission.agents import MissionConfig
+from mission.formation import formation_slots, tetrahedron_directions
 from mission.search import leg_points, outside_cylinders
-from mission.targets import TargetParams, draw_waypoints, flee_velocity, target_velocity
+from mission.targets import (
+    TargetParams,
+    draw_waypoints,
+    flee_velocity,
+    flight_box,
+    rate_limit,
+    target_velocity,
+)
 
 LO, HI = np.array([-10.0, -10.0, 0.0]), np.array([210.0, 210.0, 90.0])
 
@@ -105,3 +114,34 @@ def test_target_fleeing_down_stops_at_the_floor_and_is_led_back_up():
     below = np.array([[100.0, 100.0, 1.0]])
     v, _ = target_velocity(below, below.copy(), np.zeros((0, 3)), LO, HI, params)
     assert v[0, 2] > 0.0
+
+
+def test_rate_limit_caps_the_change_of_the_command_and_reaches_the_goal():
+    prev = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    want = np.array([[3.0, 4.0, 0.0], [1.0, 0.02, 0.0]])
+    out = rate_limit(prev, want, 1.0, 0.05)
+    # Large change: 0.05 m/s along the change; small change: reached at once.
+    np.testing.assert_allclose(out[0], [0.03, 0.04, 0.0])
+    np.testing.assert_allclose(out[1], want[1])
+    v = prev.copy()
+    for _ in range(100):  # 5 s at 1 m/s^2 covers the 5 m/s change
+        v = rate_limit(v, want, 1.0, 0.05)
+    np.testing.assert_allclose(v, want, atol=1e-12)
+
+
+def test_default_margin_keeps_every_slot_of_a_target_at_a_wall_inside_the_arena():
+    # The mission's target box: walls and ceiling rho* + 2 m in, floor at the minimum altitude.
+    cfg = MissionConfig(roles=(), names=(), max_speed_mps=np.zeros(0),
+                        body_radius_m=np.zeros(0), arena_min_enu_m=np.array([-29.0, -29.0, 1.0]),
+                        arena_max_enu_m=np.array([29.0, 29.0, 29.0]))  # fmt: skip
+    params = TargetParams(margin_m=cfg.target_margin(), alt_min_m=cfg.target_alt_min_m)
+    lo, hi = flight_box(cfg.arena_min_enu_m, cfg.arena_max_enu_m, params)
+    assert lo[2] == cfg.target_alt_min_m and hi[2] == 29.0 - cfg.target_margin()
+    corners = np.array(np.meshgrid(*zip(lo, hi, strict=True))).reshape(3, -1).T
+    slots = formation_slots(corners, tetrahedron_directions(), cfg.rho_star_m)
+    assert np.all(slots[..., :2] >= -29.0 + 2.0 - 1e-9) and np.all(slots[..., :2] <= 29.0 - 2.0)
+    assert np.all(slots[..., 2] <= 29.0 - 2.0) and np.all(slots[..., 2] >= 1.0 + 2.0)
+    # The old 2 m margin put a slot of a target at the wall outside the arena.
+    old_lo, _ = flight_box(cfg.arena_min_enu_m, cfg.arena_max_enu_m, TargetParams(margin_m=2.0))
+    old = formation_slots(old_lo, tetrahedron_directions(), cfg.rho_star_m)
+    assert old[:, :2].min() < -29.0
