@@ -164,3 +164,22 @@ def test_rogue_sender_cannot_arm_move_or_disarm_a_signed_vehicle() -> None:
     finally:
         link.close()
         sim.close()
+
+
+def test_vehicles_listen_on_loopback_unless_told_otherwise() -> None:
+    """By default no vehicle socket is reachable from another machine."""
+    from scenarios.loader import builtin, load
+
+    x0 = np.zeros(12)
+    x0[2] = 5.0
+    sim = Simulator([VehicleSpec("uav0", 1, P, x0, 18.0, True, "fuzzy")], physics="numpy")
+    try:
+        for s in sim._sockets:
+            assert s.sock.getsockname()[0] == "127.0.0.1"
+        assert all(a.split(":")[1] == "127.0.0.1" for a in sim.addresses())
+    finally:
+        sim.close()
+    assert load(builtin("paper-table4")).mavlink.host == "127.0.0.1"
+    from scenarios.cli import build_parser
+
+    assert build_parser().parse_args(["sim", "paper-table4"]).host == "127.0.0.1"
