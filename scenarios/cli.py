@@ -270,7 +270,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("sim", help="start only the simulated vehicles, in real time")
     scenario_arg(s)
-    s.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    s.add_argument(
+        "--host", default=None, help="address to bind (default: mavlink.host, 127.0.0.1)"
+    )
     s.add_argument("--speed", type=float, default=1.0, help="real-time speed factor")
     s.add_argument("--no-gcs", action="store_true", help="no ground-station link on 14550")
     s.add_argument("--physics", choices=("fmu", "numpy"), default="fmu")

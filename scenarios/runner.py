@@ -506,7 +506,7 @@ def sim(
     scenario: Scenario | str | Path,
     overrides: Sequence[str] = (),
     stop: threading.Event | None = None,
-    host: str = "127.0.0.1",
+    host: str | None = None,
     speed: float = 1.0,
     gcs: bool = True,
     physics: Literal["fmu", "numpy"] = "fmu",
@@ -521,7 +521,7 @@ def sim(
     stop = stop or threading.Event()
     ports = [scn.ports(i) for i in range(scn.n_vehicles)]
     plan = PortPlan(
-        host,
+        host or scn.mavlink.host,
         vehicle_ports=tuple(p.vehicle for p in ports),
         client_ports=tuple(p.offboard for p in ports),
         gcs_local_ports=tuple(p.gcs_local if gcs else None for p in ports),

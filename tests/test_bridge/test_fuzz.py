@@ -182,4 +182,4 @@ def test_vehicles_listen_on_loopback_unless_told_otherwise() -> None:
     assert load(builtin("paper-table4")).mavlink.host == "127.0.0.1"
     from scenarios.cli import build_parser
 
-    assert build_parser().parse_args(["sim", "paper-table4"]).host == "127.0.0.1"
+    assert build_parser().parse_args(["sim", "paper-table4"]).host is None  # -> mavlink.host
