@@ -76,6 +76,14 @@ def _draw_cylinder(ax: Any, c: FloatArray) -> None:
     )
 
 
+def _save(fig: Any, path: Path) -> Path:
+    """Lay out, write as PNG and close a figure; return its path."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def plot_run(run_dir: Path, animation: bool = False) -> list[Path]:
     """Draw every figure of a run folder; return the files written."""
     run_dir = Path(run_dir)
@@ -119,11 +127,7 @@ def plot_run(run_dir: Path, animation: bool = False) -> list[Path]:
     ax.set_title("Trajectories (targets coloured, final formation as triangles)")
     if targets:
         ax.legend(loc="upper left")
-    out = run_dir / "trajectories.png"
-    fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    written.append(out)
+    written.append(_save(fig, run_dir / "trajectories.png"))
 
     # Fig. 9: searcher-target distance (team members to their target; all searchers before)
     fig, ax = plt.subplots(figsize=(8, 4))
@@ -145,11 +149,7 @@ def plot_run(run_dir: Path, animation: bool = False) -> list[Path]:
     ax.set_ylabel("distance [m]")
     ax.set_title("Searcher-target distance (thin: team members)")
     ax.legend(fontsize=8)
-    out = run_dir / "dist_searcher_target.png"
-    fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    written.append(out)
+    written.append(_save(fig, run_dir / "dist_searcher_target.png"))
 
     # Fig. 10: searcher-searcher
     fig, ax = plt.subplots(figsize=(8, 4))
@@ -162,11 +162,7 @@ def plot_run(run_dir: Path, animation: bool = False) -> list[Path]:
     ax.set_xlabel("time [s]")
     ax.set_ylabel("min distance [m]")
     ax.set_title("Minimum searcher-searcher distance")
-    out = run_dir / "dist_searcher_searcher.png"
-    fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    written.append(out)
+    written.append(_save(fig, run_dir / "dist_searcher_searcher.png"))
 
     # Fig. 11: searcher-building
     fig, ax = plt.subplots(figsize=(8, 4))
@@ -179,11 +175,7 @@ def plot_run(run_dir: Path, animation: bool = False) -> list[Path]:
     ax.set_xlabel("time [s]")
     ax.set_ylabel("min clearance [m]")
     ax.set_title("Minimum searcher-building clearance (centre to surface)")
-    out = run_dir / "dist_searcher_building.png"
-    fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    written.append(out)
+    written.append(_save(fig, run_dir / "dist_searcher_building.png"))
 
     if animation:
         written.append(_animate(run_dir, t, pos, roles, cyl))
