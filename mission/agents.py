@@ -198,13 +198,13 @@ class MissionConfig:
     rake_spacing_m: float | None = None
     sweep_half_width_m: float = 1.5
     search_speed_mps: float | None = None
-    target_sensing_range_m: float = 4.0
-    target_flee_speed_mps: float = 3.0
-    target_wander_speed_mps: float = 1.5
-    target_alt_min_m: float = 5.0
-    target_alt_max_m: float = 40.0
+    target_sensing_range_m: float = TargetParams.sensing_range_m
+    target_flee_speed_mps: float = TargetParams.flee_speed_mps
+    target_wander_speed_mps: float = TargetParams.wander_speed_mps
+    target_alt_min_m: float = TargetParams.alt_min_m
+    target_alt_max_m: float = TargetParams.alt_max_m
     target_margin_m: float | None = None
-    target_accel_mps2: float = 1.0
+    target_accel_mps2: float = TargetParams.max_accel_mps2
     dt_s: float = 0.05
     slot_k_deg: tuple[float, ...] = field(default_factory=_tetra_k)
     slot_m_deg: tuple[float, ...] = (0.0, 0.0, 120.0, 240.0)
