@@ -138,6 +138,12 @@ class AvoidanceParams:
         ``margin_m``, and no side step is added. Searchers must come to the 3 m detection
         radius and sit at rho* = 3 m: the paper's rho0 (1.2 m) is the default scale, 1.5 m
         keeps 0.9 m above the sum of the body radii. None: as any other pair.
+    target_pass_miss_m : float or None
+        A searcher passing a target ("safe"): the braking constraint of the pair is left out
+        while both the measured and the commanded relative velocity, flown straight on, miss
+        the target's centre by at least this much [m] (the searcher crosses the detection
+        radius instead of being held outside it by a constraint written for a head-on
+        approach); a course closer than that is braked as usual. None: always braked.
     target_rho0_m : float or None
         Influence radius of the APF of a searcher-target pair, beyond the stand-off and fixed
         (not grown with the closing speed; "safe") [m]. The braking constraint on the relative
@@ -165,6 +171,7 @@ class AvoidanceParams:
     ground_z_m: float | None = 0.0
     brake_priority: bool = True
     target_standoff_m: float | None = 1.5
+    target_pass_miss_m: float | None = 2.0
     target_rho0_m: float | None = None
 
     def __post_init__(self) -> None:
@@ -412,7 +419,14 @@ class Avoidance:
             # A constraint whose bound is above the vehicle's top speed cannot bind. The live
             # rows sorted by vehicle (each vehicle's rows in their order): the cyclic projections
             # visit them in this order, vehicle by vehicle.
-            live = np.flatnonzero(bound < self.max_speed_mps[veh])
+            can_bind = bound < self.max_speed_mps[veh]
+            if prm.target_pass_miss_m is not None and mixed.any():
+                rel = (v[veh] - vq, v_cmd[veh] - vq)
+                passing = mixed.copy()
+                for vr in rel:
+                    passing &= _miss_distance(toward * dist[:, None], vr) >= prm.target_pass_miss_m
+                can_bind &= ~passing
+            live = np.flatnonzero(can_bind)
             live = live[np.argsort(veh[live], kind="stable")]
             # Side step: to the right of the obstacle direction (horizontal), buildings and
             # vehicles only. Both vehicles of a blocked pair step to their right: they turn
@@ -547,6 +561,16 @@ class Avoidance:
             mixed = np.concatenate([mixed, np.zeros(pv.size, dtype=bool)])
         decel = np.where(shared, 2.0 * self.decel_mps2, self.decel_mps2)
         return veh, other, away, dist, clearance, vq, offset, decel, shared, apf, mixed
+
+
+def _miss_distance(r: FloatArray, v_rel: FloatArray) -> FloatArray:
+    """Closest distance to an obstacle at offset ``r`` (k, 3) [m] when moving straight on at
+    ``v_rel`` (k, 3) [m/s] relative to it; the distance now for one that is not closing, (k,)."""
+    speed = np.linalg.norm(v_rel, axis=1)
+    along = np.einsum("ij,ij->i", r, v_rel) / np.maximum(speed, 1e-12)
+    now = np.linalg.norm(r, axis=1)
+    miss = np.sqrt(np.maximum(now**2 - along**2, 0.0))
+    return np.asarray(np.where(along > 0.0, miss, now), dtype=np.float64)
 
 
 def _first_per_vehicle(hits: np.ndarray, who: np.ndarray) -> np.ndarray:

@@ -112,6 +112,40 @@ def test_uav_does_not_ram_non_cooperative_target() -> None:
     assert min_pair > 0.6
 
 
+@pytest.mark.parametrize("miss", [2.5, 1.0, 0.0])
+def test_fast_searcher_passes_a_target_within_detection_range(miss: float) -> None:
+    # A searcher at 18 m/s on a course that misses a hovering target by 2.5 m must come within
+    # the 3 m detection radius (the braking constraint is for collision courses only); one
+    # aimed closer is braked (and slides around it, or stops in front of a dead-centre aim),
+    # never closer than the collision distance, and within detection range all the same.
+    coop = np.array([True, False])
+    target = np.array([80.0, 0.0, 10.0])
+    pos = np.array([[0.0, miss, 10.0], target])
+    vel = np.array([[18.0, 0, 0], [0.0, 0, 0]])
+    goal = np.array([[200.0, miss, 10.0], target])
+    traj, min_pair, _ = fly(make(2, np.zeros((0, 4)), cooperative=coop), pos, vel, goal, 12.0,
+                            np.zeros((0, 4)))  # fmt: skip
+    assert 0.6 < min_pair < 3.0
+    if miss > 0.0:
+        assert traj[-1, 0, 0] > target[0] + 10.0  # past it, not stopped in front of it
+
+
+def test_pass_gate_off_keeps_the_searcher_outside() -> None:
+    # The same 2.5 m pass with the gate off: the head-on braking rule holds it off beyond 3 m
+    # (what hid targets from searchers), so the gate is what brings it within range.
+    coop = np.array([True, False])
+    radius = np.full(2, 0.3)
+    avoid = Avoidance(CollisionWorld(np.zeros((0, 4)), radius),
+                      AvoidanceParams(target_pass_miss_m=None), np.full(2, 18.0), radius,
+                      DT_MISSION, cooperative=coop)  # fmt: skip
+    target = np.array([80.0, 0.0, 10.0])
+    pos = np.array([[0.0, 2.5, 10.0], target])
+    vel = np.array([[18.0, 0, 0], [0.0, 0, 0]])
+    goal = np.array([[200.0, 2.5, 10.0], target])
+    _, min_pair, _ = fly(avoid, pos, vel, goal, 12.0, np.zeros((0, 4)))
+    assert min_pair > 3.0
+
+
 def tetrahedron(rho: float) -> np.ndarray:
     k = np.deg2rad(109.47)
     m = np.deg2rad([0.0, 120.0, 240.0])
