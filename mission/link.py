@@ -831,6 +831,15 @@ class FleetLink:
         for i, v in enumerate(self._vehicles):
             if v.start_phase != "done":
                 self._start_step(i, v, takeoff_alt_m, now)
+            elif v.hold_enu is not None:
+                # Already flying offboard while others still retry lost commands: keep its
+                # setpoint stream alive, or it times out into its failsafe (hold, then land).
+                self._send_setpoint(
+                    i,
+                    frames.enu_to_ned_pos(v.hold_enu - self.origin_offsets_enu[i]),
+                    None,
+                    float(frames.yaw_enu_to_ned(self._state[i][8])),
+                )
             done &= v.start_phase == "done"
         if not done and now > self._start_deadline_s:
             stuck = {

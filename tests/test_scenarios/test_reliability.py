@@ -157,7 +157,8 @@ def test_silent_member_fails_safe_and_the_spare_takes_its_slot(tmp_path: Path) -
 @pytest.mark.slow
 def test_paper_scenario_completes_with_lossy_links_and_radio(tmp_path: Path) -> None:
     """20 % loss and 100 ms latency on the MAVLink links and on the agents' radio: the paper
-    scenario still runs to its end with no collision."""
+    scenario still runs with no collision (900 s of it: the search, the first captures and
+    herding under loss; the README compares capture times with a clean run)."""
     from scenarios.loader import builtin, load
 
     scn = load(
@@ -170,8 +171,16 @@ def test_paper_scenario_completes_with_lossy_links_and_radio(tmp_path: Path) -> 
             "output.plots=false",
         ],
     )
-    summary = run(scn, out_dir=tmp_path)
+    summary = run(scn, out_dir=tmp_path, duration_s=900.0)
     assert summary["complete"], summary.get("error")
     assert summary["stopped_by"] in ("duration", "all targets herded")
     assert summary["collisions"] == 0, summary["collision_events"][:3]
     assert summary["mavlink"]["dropped_by_loss"] > 0
+    # ... and it flew: every vehicle under offboard control all along (a start sequence that
+    # let the vehicles started first time out while the others retried lost commands sent
+    # them into failsafe, hold then land, and this test passed on a grounded fleet).
+    ts = read_timeseries(tmp_path)
+    assert np.all(ts["modes"] == "OFFBOARD"), sorted(set(ts["modes"].ravel().tolist()))
+    searchers = [k for k, r in enumerate(ts["roles"]) if r == "searcher"]
+    speed = np.linalg.norm(ts["states"][:, searchers, 3:6], axis=2)
+    assert speed.mean() > 5.0
