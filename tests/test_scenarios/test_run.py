@@ -140,18 +140,16 @@ def test_paper_scenario_seed0_safe_and_first_target_herded(
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    reason="with the paper's 3 m detection radius the remaining four searchers do not find the "
-    "second target within the run (seed 0: target1 herded at 811 s, target2 never detected in "
-    "1800 s)",
-    strict=False,
-)
 def test_paper_scenario_seed0_acceptance(paper_run: tuple[dict[str, Any], Path]) -> None:
     """Issue acceptance: both targets captured by four UAVs each and herded, within 1 m of their
     spots, formation radius error under 0.05 m, zero collisions."""
     summary, _ = paper_run
     assert summary["collisions"] == 0
     assert len(summary["targets"]) == 2
+    a, b = (set(t["members"]) for t in summary["targets"])
+    assert not a & b  # one target at a time per UAV
+    for key in ("uav_uav", "uav_target", "uav_obstacle"):
+        assert summary["min_distance_m"][key]["value"] > 0.0
     for t in summary["targets"]:
         assert len(t["members"]) == 4
         assert t["captured_s"] is not None and t["herded_s"] is not None, t
