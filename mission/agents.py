@@ -143,6 +143,13 @@ class MissionConfig:
         see :meth:`target_margin`) keeps targets that far from the walls and the ceiling.
     dt_s : float
         Mission period [s] (used for the first tick).
+    herd_alpha_max, herd_saturation_m : float
+        Herding tilt of the formation away from the spot (:func:`mission.formation.herding_alpha`):
+        ``alpha_max min(1, d / saturation)`` at distance d [m] from the spot. The tilt stays full
+        down to 3 m: with 10 m the push faded in proportion to the distance, and from about 7 m
+        on it no longer beat the pusher's lag behind a target that flees from it (the target
+        stalled 7 m from its spot in seed 3 of the paper scenario and in 1 of 7 herding-only
+        runs; with 3 m all 7 herded).
     approach_gain_per_s, approach_decel_mps2 : float
         A UAV flying to a goal g moving at g' is commanded ``g' + min(K d, sqrt(2 a d)) e``
         (d the distance, e its direction): a linear approach of gain K [1/s] near the goal and,
@@ -209,7 +216,7 @@ class MissionConfig:
     slot_k_deg: tuple[float, ...] = field(default_factory=_tetra_k)
     slot_m_deg: tuple[float, ...] = (0.0, 0.0, 120.0, 240.0)
     herd_alpha_max: float = 0.35
-    herd_saturation_m: float = 10.0
+    herd_saturation_m: float = 3.0
     approach_gain_per_s: float = 1.5
     approach_decel_mps2: float | None = None
     setpoint_radius_m: float = 2.0
