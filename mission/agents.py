@@ -1185,7 +1185,8 @@ class Mission:
             if np.linalg.norm(self._twp[q] - pt[0]) <= params.arrive_m:
                 self._twp[q] = draw_waypoints(1, self._lo, self._hi, params, self._rng,
                                               self._obst, self._tclear, pt[0])[0]  # fmt: skip
-            v, _ = target_velocity(pt, self._twp[[q]], pursuers, self._lo, self._hi, params)
+            v, _ = target_velocity(pt, self._twp[[q]], pursuers, self._lo, self._hi, params,
+                                   self._obst, self._tclear)  # fmt: skip
             v = rate_limit(self._tvel[[q]], v, params.max_accel_mps2, dt)
             self._tvel[q] = v[0]
             # A carrot that runs ahead at the commanded velocity, kept within 1 m of the target.

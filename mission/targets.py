@@ -145,6 +145,8 @@ def target_velocity(
     arena_min_enu_m: FloatArray,
     arena_max_enu_m: FloatArray,
     params: TargetParams,
+    cylinders: FloatArray | None = None,
+    clearance_m: float = 0.0,
 ) -> tuple[FloatArray, np.ndarray]:
     """Commanded velocity of each target: flee if it senses pursuers, else wander.
 
@@ -159,6 +161,15 @@ def target_velocity(
     arena_min_enu_m, arena_max_enu_m : ndarray, shape (3,)
         Arena bounds [m].
     params : TargetParams
+    cylinders : ndarray, shape (b, 4), optional
+        Buildings ``[cx, cy, cz, radius]`` (from the ground to ``2 cz``) [m]. Below a
+        building's top plus ``clearance_m``, the horizontal speed toward its axis is at most
+        ``boundary_gain_per_s`` times the clearance ``|p_xy - c_xy| - radius - clearance_m``,
+        and a target inside that margin is led out at that rate: a target does not flee into a
+        wall (its own obstacle avoidance), and with ``clearance_m`` >= rho* the formation's
+        slots around it stay outside the building.
+    clearance_m : float
+        Distance kept from the buildings' walls [m].
 
     Returns
     -------
@@ -184,8 +195,30 @@ def target_velocity(
     hi_hard = check_shape("arena_max_enu_m", arena_max_enu_m, (3,)) - params.margin_m
     k = params.boundary_gain_per_s
     v = np.minimum(np.maximum(v, -k * (pt - lo_hard)), k * (hi_hard - pt))
+    if cylinders is not None and len(cylinders):
+        v = _keep_off_buildings(pt, v, check_shape("cylinders", cylinders, (None, 4)),
+                                clearance_m, k)  # fmt: skip
     cap = min(max(params.flee_speed_mps, params.wander_speed_mps), params.max_speed_mps)
     return _saturate(v, cap), sensed
+
+
+def _keep_off_buildings(
+    pt: FloatArray, v: FloatArray, cyl: FloatArray, clearance_m: float, gain: float
+) -> FloatArray:
+    """Limit the horizontal velocity toward each building's axis (see :func:`target_velocity`)."""
+    out = np.array(v, dtype=np.float64, copy=True)
+    for b in cyl:
+        h = pt[:, :2] - b[None, :2]
+        dist = np.linalg.norm(h, axis=1)
+        n = np.divide(h, dist[:, None], out=np.zeros_like(h), where=dist[:, None] > 1e-9)
+        n[dist <= 1e-9] = (1.0, 0.0)
+        clear = dist - b[3] - clearance_m
+        near = pt[:, 2] < 2.0 * b[2] + clearance_m
+        radial = np.einsum("ij,ij->i", out[:, :2], n)
+        floor = -gain * clear  # least outward speed (negative: an inward speed limit)
+        fix = near & (radial < floor)
+        out[fix, :2] += (floor[fix] - radial[fix])[:, None] * n[fix]
+    return out
 
 
 def rate_limit(

@@ -145,3 +145,35 @@ def test_default_margin_keeps_every_slot_of_a_target_at_a_wall_inside_the_arena(
     old_lo, _ = flight_box(cfg.arena_min_enu_m, cfg.arena_max_enu_m, TargetParams(margin_m=2.0))
     old = formation_slots(old_lo, tetrahedron_directions(), cfg.rho_star_m)
     assert old[:, :2].min() < -29.0
+
+
+def test_target_fleeing_toward_a_building_stops_outside_its_clearance():
+    # A pursuer 2 m behind drives the target straight at a building (radius 5 m, 40 m tall):
+    # it slows and stops at the clearance (5.3 m from the wall), so every formation slot
+    # (rho* = 3 m) stays outside; one started inside the margin is led out. Without the
+    # buildings it would fly into the wall.
+    params = TargetParams()
+    bld = np.array([[100.0, 100.0, 20.0, 5.0]])
+    clear = 5.3
+
+    def fly(buildings):
+        p = np.array([[80.0, 100.0, 15.0]])
+        gaps = []
+        for _ in range(600):
+            behind = p + np.array([-2.0, 0.0, 0.0])
+            v, _ = target_velocity(p, p.copy(), behind, LO, HI, params, buildings, clear)
+            p = p + v * 0.05
+            gaps.append(np.hypot(*(p[0, :2] - bld[0, :2])) - bld[0, 3])
+        return np.array(gaps)
+
+    gaps = fly(bld)
+    assert gaps.min() >= clear - 1e-6 and gaps[-1] < clear + 0.05
+    assert fly(None).min() < 0.0  # inside the building
+    inside = np.array([[97.0, 100.0 - 7.0, 15.0]])  # 2.6 m from the wall
+    v, _ = target_velocity(inside, inside.copy(), np.zeros((0, 3)), LO, HI, params, bld, clear)
+    out = (inside[0, :2] - bld[0, :2]) / np.linalg.norm(inside[0, :2] - bld[0, :2])
+    assert v[0, :2] @ out > 0.0
+    above = np.array([[100.0, 100.0 - 6.0, 50.0]])  # above the roof plus clearance: free
+    behind = above - [0.0, 2.0, 0.0]  # drives it toward the axis, over the roof
+    v, _ = target_velocity(above, above.copy(), behind, LO, HI, params, bld, clear)
+    assert v[0, 1] > 1.0
