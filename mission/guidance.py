@@ -399,6 +399,7 @@ class Avoidance:
             force = _clip_speed(force, limit)
         v_cmd = v_goal + force
         v_cmd = _clip_speed(v_cmd, self.max_speed_mps)
+        v_unslewed = v_cmd
         if self.safe and prm.command_accel_mps2 is not None:
             # Slew limit on the goal-seeking part of the command: from the last command of a
             # vehicle already under avoidance, from its measured velocity on the first tick.
@@ -406,6 +407,7 @@ class Avoidance:
             v_cmd = prev + _clip_speed(v_cmd - prev, np.full(n, prm.command_accel_mps2 * self.dt_s))
 
         binding = np.zeros(veh.shape, dtype=bool)
+        would_bind = np.zeros(n, dtype=bool)
         if self.safe and veh.size:
             w_allow = allowed_closing_speed(clearance, decel, self.tau_s)
             toward = -away
@@ -428,6 +430,13 @@ class Avoidance:
                 can_bind &= ~passing
             live = np.flatnonzero(can_bind)
             live = live[np.argsort(veh[live], kind="stable")]
+            # A vehicle whose goal-seeking command before the slew limit breaks a braking bound
+            # is under avoidance even if its slewed command does not (yet): sent its raw goal,
+            # the autopilot would accelerate toward the obstacle at full tilt (position error
+            # term) while the slewed command, close to the measured velocity, looked harmless,
+            # and braking began only once the vehicle was past W, still accelerating.
+            ahead = np.einsum("ij,ij->i", toward[live], v_unslewed[veh[live]]) > bound[live] + 1e-9
+            would_bind[veh[live[ahead]]] = True
             # Side step: to the right of the obstacle direction (horizontal), buildings and
             # vehicles only. Both vehicles of a blocked pair step to their right: they turn
             # around each other the same way, and a symmetric jam becomes a roundabout.
@@ -463,6 +472,7 @@ class Avoidance:
 
         active = np.zeros(n, dtype=bool)
         active[veh[influenced | binding]] = True
+        active |= would_bind
         self.last_active = active
         self._last_cmd = v_cmd
         pos_sp = np.where(active[:, None], p + v_cmd * self.lead_time_s, goal)

@@ -125,7 +125,16 @@ def _mission_and_metrics(
     world = CollisionWorld(cyl, radii)
     avoid = Avoidance(
         world,
-        AvoidanceParams(k_att=m.k_att, k_rep=m.k_rep, rho0_m=m.rho0_m, n=m.apf_n, mode=m.apf_mode),
+        AvoidanceParams(
+            k_att=m.k_att,
+            k_rep=m.k_rep,
+            rho0_m=m.rho0_m,
+            n=m.apf_n,
+            mode=m.apf_mode,
+            # The braking distances allow for the link's delay both ways: the state is that old
+            # when it arrives and the command that late at the vehicle.
+            response_time_s=AvoidanceParams.response_time_s + 2.0 * scn.link.latency_s,
+        ),
         max_speed_mps=vmax,
         body_radius_m=radii,
         dt_s=scn.mission_period_s,

@@ -146,6 +146,25 @@ def test_pass_gate_off_keeps_the_searcher_outside() -> None:
     assert min_pair > 3.0
 
 
+def test_raw_goal_behind_a_building_is_not_passed_through_at_rest() -> None:
+    # At rest 12 m in front of a building, the goal 40 m behind it. The slew-limited command
+    # (close to the measured velocity) breaks no braking bound yet, but the raw goal would make
+    # the autopilot accelerate at full tilt toward the wall: an FMU vehicle, whose tilt takes
+    # time to reverse, then started braking past W and hit a building (paper scenario, 20 %
+    # loss). The vehicle must get the braked velocity command from the first tick on.
+    bld = np.array([[20.0, 0.0, 10.0, 3.0]])
+    avoid = make(1, bld)
+    start = np.array([[5.0, 0.4, 5.0]])
+    goal = np.array([[60.0, 0.4, 5.0]])
+    pos_sp, _ = avoid(start, np.zeros((1, 3)), goal, np.zeros((1, 3)))
+    assert avoid.last_active[0]
+    assert np.linalg.norm(pos_sp[0] - start[0]) < 1.0  # a lead setpoint, not the goal
+    # and far from anything the raw goal still passes through unchanged
+    free = make(1, np.zeros((0, 4)))
+    pos_sp, _ = free(start, np.zeros((1, 3)), goal, np.zeros((1, 3)))
+    np.testing.assert_array_equal(pos_sp, goal)
+
+
 def tetrahedron(rho: float) -> np.ndarray:
     k = np.deg2rad(109.47)
     m = np.deg2rad([0.0, 120.0, 240.0])
@@ -206,8 +225,9 @@ def fly_lagged(
             v = v + a * DT_PHYS
             p = p + v * DT_PHYS
             traj.append(p.copy())
-            d = np.linalg.norm(p[:, None] - p[None], axis=2)
-            min_pair = min(min_pair, float(d[iu].min()))
+            if iu[0].size:
+                d = np.linalg.norm(p[:, None] - p[None], axis=2)
+                min_pair = min(min_pair, float(d[iu].min()))
     return np.array(traj), min_pair
 
 
