@@ -658,6 +658,9 @@ class MavlinkVehicle:
             if main_i == CopterMode.GUIDED:
                 self._copter = CopterMode.GUIDED
                 self._enter_hold()
+                if self.armed and self._ardupilot_flying:
+                    # GUIDED in the air holds here and flies to any position target it gets.
+                    self.behaviour = Behaviour.OFFBOARD
                 return mavlink2.MAV_RESULT_ACCEPTED
             if main_i in (CopterMode.LOITER, CopterMode.BRAKE):
                 self._copter = CopterMode(main_i)

@@ -219,6 +219,26 @@ def test_ardupilot_guided_takeoff_and_velocity_timeout() -> None:
     assert v.setpoint.vel_enu is not None and not np.any(v.setpoint.vel_enu)  # stopped
 
 
+def test_ardupilot_airborne_guided_follows_position_targets() -> None:
+    # A vehicle that starts in the air (as in every scenario with starts above the ground):
+    # switched to GUIDED again it holds where it is, then flies to position targets. Before,
+    # GUIDED left it holding for good and `run` with the ArduPilot flavour never moved.
+    v = vehicle("ardupilot", airborne=True, z=10.0)
+    mav, sink = client()
+    state = np.zeros(12)
+    state[2] = 10.0
+    v.update(0, state)
+    out = send(v, mav, sink, cmd(mavlink2.MAV_CMD_DO_SET_MODE, 1, CopterMode.GUIDED), 0)
+    assert acks(out)[-1][1] == mavlink2.MAV_RESULT_ACCEPTED
+    np.testing.assert_allclose(v.setpoint.pos_enu, [0.0, 0.0, 10.0])  # holds
+    target = mavlink2.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, 1, int(TypeMask.POSITION_ONLY), 5.0, 2.0, -12.0, 0, 0, 0, 0, 0, 0, 0, 0
+    )
+    send(v, mav, sink, target, 100_000)
+    v.update(100_000, state)
+    np.testing.assert_allclose(v.setpoint.pos_enu, [2.0, 5.0, 12.0])  # NED -> ENU
+
+
 def test_signing_rejects_unsigned_and_wrong_key() -> None:
     key = bytes(range(32))
     v = vehicle(signing_key=key)

@@ -47,6 +47,22 @@ def test_small_scenario_captured_herded_no_collision(
     assert on_disk["success"] is True and on_disk["complete"] is True
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("flavour", ["px4", "ardupilot"])
+def test_small_scenario_captured_and_herded_with_each_autopilot_flavour(
+    tmp_path: Path, flavour: str
+) -> None:
+    """The same mission against PX4-flavoured and ArduPilot-flavoured vehicles (their start
+    sequences, modes and setpoint rules): captured by four, herded, no collision."""
+    scn = loads(SMALL, source="small.toml", overrides=[f"link.flavour={flavour}"])
+    summary = run(scn, out_dir=tmp_path)
+    assert summary["collisions"] == 0
+    (t,) = summary["targets"]
+    assert len(t["members"]) == 4 and t["herded_s"] is not None, t
+    assert t["final_distance_to_spot_m"] < 1.0 and t["final_radius_error_m"] < 0.1
+    assert summary["success"] is True
+
+
 def test_run_folder_files_are_complete(tmp_path: Path) -> None:
     # the target starts inside uav1's detection radius: detection and allocation come at once
     text = SMALL.replace("start_enu_m = [12.0, 0.0, 10.0]", "start_enu_m = [-11.5, -2.0, 10.0]")
