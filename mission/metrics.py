@@ -156,7 +156,8 @@ class MetricsRecorder:
         self.names = list(names)
         self.body_radius_m = check_shape("body_radius_m", body_radius_m, (self.n,)).copy()
         self.cylinders = check_shape("cylinders", cylinders, (None, 4)).copy()
-        self.building_names = [f"building{k}" for k in range(self.cylinders.shape[0])]
+        # Numbered from 1 in scenario order, as in the plots and in Table IV.
+        self.building_names = [f"building{k + 1}" for k in range(self.cylinders.shape[0])]
         self.rho_star_m = float(rho_star_m)
         self.capture_tolerance_m = capture_tolerance_m
         self.capture_hold_s = capture_hold_s

@@ -59,7 +59,7 @@ def test_min_distances_and_one_collision_onset(block: int) -> None:
     assert mins["uav_target"]["pair"] == ["tgt", "uav3"]
     assert mins["uav_obstacle"]["value"] == pytest.approx(8.0)
     assert mins["uav_obstacle"]["time_s"] == pytest.approx(7.0)
-    assert mins["uav_obstacle"]["pair"] == ["uav3", "building0"]
+    assert mins["uav_obstacle"]["pair"] == ["uav3", "building1"]
     # uav0/uav1 are in contact for many samples, and so are tgt/uav3: one onset each.
     kinds = sorted((e["pair"][0], e["pair"][1]) for e in s["collision_events"])
     assert s["collisions"] == 2
