@@ -53,6 +53,14 @@ vehicle's centre), rho0 = 1.2 m fixed, k_rep = 30, n = 2, unsaturated distance f
   sqrt(1 - s^2)/s times its braking part, s = a_req/a_max the share of the acceleration the
   measured closing speed needs (a_req = w^2 / (2 (rho - w tau))); a tilt-limited autopilot
   then spends its tilt on braking, not on turning. A last pure projection follows.
+- A vehicle is under avoidance (lead-time setpoint on the braked command) as soon as its
+  goal-seeking command before the slew limit would break a braking bound: given its raw goal, an
+  autopilot accelerates at full tilt while the slew-limited command, close to the measured
+  velocity, still passes the check.
+- Against targets, a braking bound is left out while the vehicle's course (measured and
+  commanded relative velocity, straight on) misses the target's centre by at least
+  ``target_pass_miss_m``: the head-on rule would hold a passing searcher outside the detection
+  radius.
 - The distance factor is capped at ``distance_factor_cap_m`` so that a goal 100 m away does not
   make the repulsion 10^4 times stronger than next to the goal.
 """
