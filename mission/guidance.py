@@ -431,11 +431,13 @@ class Avoidance:
             # visit them in this order, vehicle by vehicle.
             can_bind = bound < self.max_speed_mps[veh]
             if prm.target_pass_miss_m is not None and mixed.any():
-                rel = (v[veh] - vq, v_cmd[veh] - vq)
-                passing = mixed.copy()
-                for vr in rel:
-                    passing &= _miss_distance(toward * dist[:, None], vr) >= prm.target_pass_miss_m
-                can_bind &= ~passing
+                mx = np.flatnonzero(mixed)  # searcher-target rows only
+                r = toward[mx] * dist[mx, None]
+                miss = prm.target_pass_miss_m
+                passing = (_miss_distance(r, v[veh[mx]] - vq[mx]) >= miss) & (
+                    _miss_distance(r, v_cmd[veh[mx]] - vq[mx]) >= miss
+                )
+                can_bind[mx[passing]] = False
             live = np.flatnonzero(can_bind)
             live = live[np.argsort(veh[live], kind="stable")]
             # A vehicle whose goal-seeking command before the slew limit breaks a braking bound

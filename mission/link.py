@@ -834,12 +834,7 @@ class FleetLink:
             elif v.hold_enu is not None:
                 # Already flying offboard while others still retry lost commands: keep its
                 # setpoint stream alive, or it times out into its failsafe (hold, then land).
-                self._send_setpoint(
-                    i,
-                    frames.enu_to_ned_pos(v.hold_enu - self.origin_offsets_enu[i]),
-                    None,
-                    float(frames.yaw_enu_to_ned(self._state[i][8])),
-                )
+                self._send_hold(i, v)
             done &= v.start_phase == "done"
         if not done and now > self._start_deadline_s:
             stuck = {
@@ -853,6 +848,13 @@ class FleetLink:
 
     def _phase(self, v: _Vehicle, phase: str, now: float) -> None:
         v.start_phase, v.phase_since_s = phase, now
+
+    def _send_hold(self, i: int, v: _Vehicle) -> None:
+        """Vehicle ``i``'s start-sequence setpoint: its hold point, at its current yaw."""
+        assert v.hold_enu is not None
+        hold = v.hold_enu - self.origin_offsets_enu[i]
+        yaw = float(frames.yaw_enu_to_ned(self._state[i][8]))
+        self._send_setpoint(i, frames.enu_to_ned_pos(hold), None, yaw)
 
     def _start_step(self, i: int, v: _Vehicle, alt: float, now: float) -> None:
         s = self._state[i]
@@ -895,10 +897,7 @@ class FleetLink:
                     self._phase(v, "done", now)
             return
         # PX4 and encircle: stream, OFFBOARD, arm.
-        hold = v.hold_enu - self.origin_offsets_enu[i]
-        self._send_setpoint(
-            i, frames.enu_to_ned_pos(hold), None, float(frames.yaw_enu_to_ned(s[8]))
-        )
+        self._send_hold(i, v)
         ready = v.flavour == "encircle" and v.armed
         if v.start_phase == "begin" and (ready or now - v.phase_since_s >= OFFBOARD_STREAM_S):
             self.command(
