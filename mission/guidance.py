@@ -57,6 +57,10 @@ vehicle's centre), rho0 = 1.2 m fixed, k_rep = 30, n = 2, unsaturated distance f
   goal-seeking command before the slew limit would break a braking bound: given its raw goal, an
   autopilot accelerates at full tilt while the slew-limited command, close to the measured
   velocity, still passes the check.
+- Against targets the influence radius does not grow with the closing speed (the APF and the
+  lead-time setpoints stay within ``target_rho0_m`` of the stand-off): the braking constraint
+  alone guards the approach, so a member holding its slot next to a jinking target keeps its
+  slot setpoint instead of the APF's slow attraction law.
 - Against targets, a braking bound is left out while the vehicle's course (measured and
   commanded relative velocity, straight on) misses the target's centre by at least
   ``target_pass_miss_m``: the head-on rule would hold a passing searcher outside the detection
@@ -153,10 +157,12 @@ class AvoidanceParams:
         radius instead of being held outside it by a constraint written for a head-on
         approach); a course closer than that is braked as usual. None: always braked.
     target_rho0_m : float or None
-        Influence radius of the APF of a searcher-target pair, beyond the stand-off and fixed
-        (not grown with the closing speed; "safe") [m]. The braking constraint on the relative
-        closing speed carries the safety; a repulsion reaching out tens of metres would stop a
-        pursuer from closing on a target at all. None: ``rho0_m``.
+        Influence radius of the APF and of the lead-time setpoints of a searcher-target pair,
+        beyond the stand-off and fixed (not grown with the closing speed; "safe") [m]. The
+        braking constraint on the relative closing speed carries the safety; a repulsion
+        reaching out tens of metres would stop a pursuer from closing on a target at all, and
+        an influence grown with the closing speed kept formation members off their slots.
+        None: ``rho0_m``.
     """
 
     k_att: float = 1.0
@@ -374,10 +380,15 @@ class Avoidance:
         closing = -np.einsum("ij,ij->i", away, v[veh] - vq)
         if self.safe:
             rho0 = prm.rho0_m + stopping_distance(closing, decel, self.tau_s)
-            # A vehicle closing on a target is under avoidance (braking constraint, lead-time
-            # setpoints) from the same closing-speed radius; only its APF stays local.
-            influenced = apf & (clearance <= rho0)
+            # Against a target the influence (APF and lead-time setpoints) stays local: a
+            # member on its slot is 1.5 m of clearance from its target, and a radius grown
+            # with the closing speed put it under avoidance whenever the target jinked (75-95 %
+            # of the time), where it tracks its slot with the APF's slow k_att = 1/s law: the
+            # formation oscillated 1-2.5 m about a fleeing target and missed the capture
+            # tolerance for hundreds of seconds. Safety against a target rests on the braking
+            # constraint, which puts a vehicle under avoidance as soon as it would bind.
             rho0 = np.where(mixed, prm.target_rho0_m or prm.rho0_m, rho0)
+            influenced = apf & (clearance <= rho0)
             cap = prm.distance_factor_cap_m
         else:
             rho0 = np.full(veh.shape, prm.rho0_m)

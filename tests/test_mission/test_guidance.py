@@ -426,3 +426,32 @@ def test_searcher_reaches_a_slot_at_detection_range_of_a_target() -> None:
         final = float(np.linalg.norm(traj[-1, 0] - traj[-1, 1]))
         assert lo <= final <= hi, (goal_off, final)
         assert min_pair > 1.0
+
+
+@pytest.mark.parametrize("lag", [0.3, 0.6, 1.0])
+def test_member_on_its_slot_keeps_the_slot_setpoint_beside_a_jinking_target(lag: float) -> None:
+    """A member on its slot 3 m from its target (1.5 m of clearance), the target coming at it
+    at 1 m/s and the member's measured velocity lagging the target's by ``lag``: the closing
+    speed is small and the slot setpoint (with the target's velocity as feed-forward) does not
+    close on the target, so the member gets its slot, not the APF's lead-time command. With
+    the influence radius grown by the closing speed it was under avoidance (the formation
+    oscillated about fleeing targets and missed the capture tolerance for hundreds of s)."""
+    coop = np.array([True, False])
+    target, v_t = np.array([50.0, 50.0, 20.0]), np.array([1.0, 0.0, 0.0])
+    slot = target + np.array([3.0, 0.0, 0.0])
+    pos = np.array([slot, target])
+    vel = np.array([v_t - [lag, 0.0, 0.0], v_t])
+    avoid = make(2, np.zeros((0, 4)), cooperative=coop)
+    desired_vel = np.array([v_t, v_t])
+    pos_sp, vel_sp = avoid(pos, vel, pos, desired_vel)
+    assert not avoid.last_active[0]
+    np.testing.assert_array_equal(pos_sp[0], slot)
+    np.testing.assert_array_equal(vel_sp[0], v_t)
+    # ... while a member whose slot command would close on the target faster than it can
+    # brake within its clearance is still braked (the constraint guards the approach).
+    fast = np.array([pos[0], target])
+    rush = np.array([[-6.0, 0.0, 0.0], v_t])
+    avoid = make(2, np.zeros((0, 4)), cooperative=coop)
+    pos_sp, vel_sp = avoid(fast, rush, np.array([target + np.array([1.6, 0.0, 0.0]), target]), rush)
+    assert avoid.last_active[0]
+    assert -vel_sp[0, 0] < -rush[0, 0]  # slower toward the target than it was

@@ -47,6 +47,23 @@ def test_small_scenario_captured_herded_no_collision(
     assert on_disk["success"] is True and on_disk["complete"] is True
 
 
+def test_wandering_target_is_captured_within_two_minutes_of_the_team(tmp_path: Path) -> None:
+    """Four UAVs about a wandering, fleeing target in open air: the team is complete at once and
+    holds the capture tolerance (0.3 m for 3 s) within 120 s, then herds it 23 m to its spot.
+    With the avoidance's influence about a target grown by the closing speed, the members sat
+    under avoidance 75-95 % of the time and oscillated 1-2.5 m off their slots: no capture in
+    400 s at this seed."""
+    summary = run(DATA / "encircle-wanderer.toml", out_dir=tmp_path)
+    assert summary["collisions"] == 0, summary["collision_events"]
+    (t,) = summary["targets"]
+    assert len(t["members"]) == 4
+    done = [e for e in read_events(tmp_path) if e["kind"] == "team_complete"]
+    assert done and done[0]["t_s"] < 5.0
+    assert t["captured_s"] is not None and t["captured_s"] - done[0]["t_s"] < 120.0, t
+    assert t["herded_s"] is not None and t["final_distance_to_spot_m"] < 1.0
+    assert summary["success"] is True
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("flavour", ["px4", "ardupilot"])
 def test_small_scenario_captured_and_herded_with_each_autopilot_flavour(
