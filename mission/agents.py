@@ -65,6 +65,8 @@ from mission.teams import Phase, TeamInfo
 
 AvoidFn = Callable[[FloatArray, FloatArray, FloatArray, FloatArray], tuple[FloatArray, FloatArray]]
 
+G_TAN30_MPS2 = 9.81 * float(np.tan(np.deg2rad(30.0)))  # the autopilot's largest tilt acceleration
+
 SEARCH_MODES = ("coverage", "band", "random", "rake", "lanes")
 SEARCHER = "searcher"
 TARGET = "target"
@@ -128,6 +130,11 @@ class MissionConfig:
         ``coverage``: length scale keeping goals apart [m].
     map_turn_s : float
         ``coverage``: overhead counted per leg [s] (favours long legs).
+    map_turn_accel_mps2 : float or None
+        ``coverage``: acceleration a searcher turns onto a new leg with [m/s^2] (default
+        g tan 30 deg): a leg costs the time to swing the velocity onto it on top
+        (``|v e - v_now| / a``, :func:`mission.search.leg_scores`), which favours legs ahead of
+        the searcher; None: the fixed overhead only.
     lane_spacing_m : float or None
         ``lanes``: lane and layer spacing (default twice the detection radius).
     rake_spacing_m : float or None
@@ -155,6 +162,10 @@ class MissionConfig:
         (d the distance, e its direction): a linear approach of gain K [1/s] near the goal and,
         with a given, a braking curve of deceleration a [m/s^2] farther out (2.5 m/s^2 stops
         the closed-loop overshoot of the slots; None, the default, keeps the linear law: ``K d``).
+        Near its slot the position setpoint is the slot itself, so the autopilot's position
+        loop adds its own gain to K: with K = 1.5/s the members rang about slots next to a
+        fleeing target (four UAVs about a wandering target, seeds 0-3: captured 27-53 s after
+        the team was complete); with 0.7/s, 12-16 s (0.3/s: 10-19 s).
     setpoint_radius_m, setpoint_lead_s : float
         A team member (leader included) farther than the radius [m] from its position setpoint
         is sent ``pos + vel_sp * lead`` [s] instead: it tracks the velocity command (searchers
@@ -201,6 +212,7 @@ class MissionConfig:
     map_candidates: int = 48
     map_spread_m: float = 15.0
     map_turn_s: float = 1.0
+    map_turn_accel_mps2: float | None = G_TAN30_MPS2
     lane_spacing_m: float | None = None
     rake_spacing_m: float | None = None
     sweep_half_width_m: float = 1.5
@@ -217,7 +229,7 @@ class MissionConfig:
     slot_m_deg: tuple[float, ...] = (0.0, 0.0, 120.0, 240.0)
     herd_alpha_max: float = 0.35
     herd_saturation_m: float = 3.0
-    approach_gain_per_s: float = 1.5
+    approach_gain_per_s: float = 0.7
     approach_decel_mps2: float | None = None
     setpoint_radius_m: float = 2.0
     setpoint_lead_s: float = 0.05
@@ -999,7 +1011,7 @@ class Mission:
                 goals[i] = g
         searching = [int(i) for i in self.searchers if self._alive[i] and int(i) not in goals]
         if searching:
-            sp, sv = self._search_setpoints(searching, dt, pos)
+            sp, sv = self._search_setpoints(searching, dt, pos, vel)
             for k, i in enumerate(searching):
                 goals[i] = (sp[k], sv[k])
         k_p = cfg.approach_gain_per_s
@@ -1042,7 +1054,7 @@ class Mission:
         return out
 
     def _search_setpoints(
-        self, ids: list[int], dt: float, pos: FloatArray
+        self, ids: list[int], dt: float, pos: FloatArray, vel: FloatArray
     ) -> tuple[FloatArray, FloatArray]:
         cfg = self.cfg
         speed = np.array(
@@ -1052,7 +1064,7 @@ class Mission:
         if cfg.search == "rake":
             return self._rake_setpoints(ids, dt, p, speed)
         if cfg.search == "coverage":
-            return self._coverage_setpoints(ids, p, speed)
+            return self._coverage_setpoints(ids, p, vel[ids], speed)
         if cfg.search == "lanes":
             s = np.array([self._progress[i] for i in ids])
             here, _ = path_point(self._path, self._path_s, s)
@@ -1075,19 +1087,21 @@ class Mission:
         return goal, to / np.maximum(dist, 1e-9) * speed[:, None]
 
     def _coverage_setpoints(
-        self, ids: list[int], p: FloatArray, speed: FloatArray
+        self, ids: list[int], p: FloatArray, v: FloatArray, speed: FloatArray
     ) -> tuple[FloatArray, FloatArray]:
         t_s = self._t_prev or 0.0
         goal = np.stack([self._leg.get(i, np.full(3, np.nan)) for i in ids])
         near = np.linalg.norm(goal - p, axis=1) <= np.maximum(2.0, 0.15 * speed)
         for k in np.flatnonzero(near | np.isnan(goal[:, 0])):
             i = ids[k]
-            self._leg[i] = goal[k] = self._plan_leg(t_s, i, p[k], float(speed[k]))
+            self._leg[i] = goal[k] = self._plan_leg(t_s, i, p[k], float(speed[k]), v[k])
         to = goal - p
         dist = np.linalg.norm(to, axis=1, keepdims=True)
         return goal, to / np.maximum(dist, 1e-9) * speed[:, None]
 
-    def _plan_leg(self, t_s: float, i: int, here: FloatArray, speed: float) -> FloatArray:
+    def _plan_leg(
+        self, t_s: float, i: int, here: FloatArray, speed: float, vel: FloatArray
+    ) -> FloatArray:
         """Searcher ``i``'s next goal from its own map and the legs its peers announced."""
         grid = self._grid
         assert grid is not None
@@ -1109,7 +1123,7 @@ class Mission:
         cand = cand[grid.free[cand]]
         score = leg_scores(grid, value, here, grid.centres[cand], speed,
                            np.array(others).reshape(-1, 3), cfg.map_spread_m, cfg.map_turn_s,
-                           self._obst, self._clear)  # fmt: skip
+                           self._obst, self._clear, vel, cfg.map_turn_accel_mps2)  # fmt: skip
         return np.asarray(grid.centres[cand[int(np.argmax(score))]].copy(), dtype=np.float64)
 
     def _map_step(self, t_s: float, pos: FloatArray) -> None:

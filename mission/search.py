@@ -389,14 +389,21 @@ def leg_scores(
     turn_s: float = 1.0,
     cylinders: FloatArray | None = None,
     clearance_m: float = 0.0,
+    velocity_enu: FloatArray | None = None,
+    accel_mps2: float | None = None,
 ) -> FloatArray:
     """Worth per second of flying each straight leg ``start -> goal`` at ``speed_mps``.
 
-    ``score = S / (L / v + turn_s) * prod_o (1 - exp(-|g - g_o|^2 / (2 spread^2)))``: S is the
+    ``score = S / (L / v + T) * prod_o (1 - exp(-|g - g_o|^2 / (2 spread^2)))``: S is the
     value (:func:`staleness_value`) of the cells the leg passes, summed along it per cell
     crossed (so a long leg through stale cells scores high, one through cells just swept low),
-    ``turn_s`` the time lost at each turn, and the product keeps a goal away from the other
+    T the time lost turning onto the leg, and the product keeps a goal away from the other
     searchers' goals. A leg that passes through a building (by the clearance) scores -inf.
+
+    ``T = turn_s + |v e - v_now| / a`` with ``velocity_enu`` (v_now) and ``accel_mps2`` (a)
+    given, else ``turn_s``: the least time to swing the velocity onto the leg (e its unit
+    direction). At 18 m/s and 5.66 m/s^2 a reversal costs 6.4 s, the time of a 115 m leg: a
+    fast searcher that turned round at every goal averaged 11.6 m/s.
 
     Parameters
     ----------
@@ -419,6 +426,10 @@ def leg_scores(
         Buildings, see :func:`outside_cylinders`.
     clearance_m : float
         Clearance to the buildings [m].
+    velocity_enu : ndarray, shape (3,), optional
+        The searcher's velocity now [m/s].
+    accel_mps2 : float, optional
+        Acceleration it turns with [m/s^2].
 
     Returns
     -------
@@ -439,7 +450,12 @@ def leg_scores(
     new[:, 1:] = cells[:, 1:] != cells[:, :-1]
     worth = np.where((cells >= 0) & new, vals[np.maximum(cells, 0)], 0.0).sum(axis=1)
     length = np.linalg.norm(g - a, axis=1)
-    score = worth / (length / max(speed_mps, 1e-9) + turn_s)
+    overhead = np.full(k, float(turn_s))
+    if velocity_enu is not None and accel_mps2 is not None and accel_mps2 > 0.0:
+        v_now = check_shape("velocity_enu", velocity_enu, (3,))
+        e = (g - a) / np.maximum(length, 1e-9)[:, None]
+        overhead += np.linalg.norm(speed_mps * e - v_now, axis=1) / accel_mps2
+    score = worth / (length / max(speed_mps, 1e-9) + overhead)
     if other_goals_enu is not None and len(other_goals_enu):
         o = check_shape("other_goals_enu", other_goals_enu, (None, 3))
         d2 = np.sum((g[:, None, :] - o[None, :, :]) ** 2, axis=2)

@@ -346,10 +346,12 @@ def test_waypoint_goals_stay_clear_of_buildings(mode):
     assert np.all(goals >= cfg.arena_min_enu_m) and np.all(goals <= cfg.arena_max_enu_m)
 
 
-@pytest.mark.parametrize(("prior", "ratio"), [(0.0, 0.75), (2.0, 0.8)])
+@pytest.mark.parametrize(("prior", "ratio"), [(0.0, 0.85), (2.0, 0.8)])
 def test_sharing_the_map_over_the_radio_reduces_overlap(prior, ratio):
     # Overlap: the fraction of the cells the four searchers flew through that more than one did.
-    # With the default concentrated prior they crowd the middle more, so the gain is smaller.
+    # Measured at seed 0 with the turn cost in the leg scores: shared / alone = 0.099 / 0.124
+    # (uniform prior) and 0.251 / 0.337 (default prior); without it 0.083 / 0.147 and
+    # 0.346 / 0.466 (the turn cost keeps searchers going on, which spreads them out alone too).
     def overlap(loss):
         m, _, trace = _sweep(t_end=90.0, radio_loss=loss, map_prior_weight=prior)
         per = [set(grid_cells(m._grid, trace[:, k]).tolist()) - {-1} for k in range(4)]

@@ -154,6 +154,25 @@ def test_leg_scores_prefer_stale_cells_avoid_buildings_and_other_goals():
     assert crowded < 0.05 * alone
 
 
+def test_leg_scores_count_the_turn_onto_the_leg():
+    """Two legs of equal worth and length, one ahead of a searcher flying east at 18 m/s and
+    one behind it: without its velocity they tie; with it the reversal costs |v e - v| / a =
+    36 / 5.66 = 6.4 s on top of the 1 s overhead, so the leg ahead scores higher by exactly
+    the ratio of the times."""
+    g = coverage_grid(BOX_LO, BOX_HI, 6.0, 6.0, prior_weight=0.0)
+    v = staleness_value(g, np.full(g.centres.shape[0], -np.inf), 100.0, 60.0)
+    start = np.array([30.0, 3.0, 7.0])
+    legs = np.array([[57.0, 3.0, 7.0], [3.0, 3.0, 7.0]])  # 27 m east, 27 m west
+    flat = leg_scores(g, v, start, legs, 18.0, turn_s=1.0)
+    assert flat[0] == pytest.approx(flat[1])
+    a = 9.81 * np.tan(np.deg2rad(30.0))
+    ahead, behind = leg_scores(g, v, start, legs, 18.0, turn_s=1.0,
+                               velocity_enu=np.array([18.0, 0.0, 0.0]), accel_mps2=a)  # fmt: skip
+    t_leg = 27.0 / 18.0
+    assert ahead == pytest.approx(flat[0])  # no turn: the same as without the velocity
+    assert ahead / behind == pytest.approx((t_leg + 1.0 + 36.0 / a) / (t_leg + 1.0))
+
+
 def test_random_waypoints_avoid_buildings():
     box_lo, box_hi = np.array([20.0, 14.0, 4.0]), np.array([40.0, 34.0, 18.0])  # mostly tower
     wp = random_waypoints(300, box_lo, box_hi, np.random.default_rng(2), TOWER, 1.0)

@@ -201,6 +201,19 @@ def test_tracking_scenario_through_run(tmp_path: Path) -> None:
     assert json.loads((tmp_path / "summary.json").read_text())["success"] is True
 
 
+def test_a_scenario_without_targets_runs_to_its_duration(tmp_path: Path) -> None:
+    """A search-only scenario (no targets) is not "all targets herded" at once: it flies its
+    whole duration (it stopped after 5 s)."""
+    text = SMALL.split("[[vehicles]]\nid = \"target1\"")[0]
+    text += SMALL[SMALL.index("[[obstacles]]") :]
+    scn = loads(text, source="search-only.toml", overrides=["timing.duration_s=12"])
+    assert not scn.targets
+    summary = run(scn, out_dir=tmp_path, physics="numpy")
+    assert summary["stopped_by"] == "duration"
+    assert summary["sim_time_s"] == pytest.approx(12.0, abs=0.1)
+    assert summary["collisions"] == 0
+
+
 def test_plots_and_replay_are_drawn_and_redrawn(tmp_path: Path) -> None:
     scn = loads(SMALL, source="small.toml", overrides=["timing.duration_s=6"])
     run(scn, out_dir=tmp_path, physics="numpy", plots=True, animation=True)
