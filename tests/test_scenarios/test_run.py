@@ -204,7 +204,7 @@ def test_tracking_scenario_through_run(tmp_path: Path) -> None:
 def test_a_scenario_without_targets_runs_to_its_duration(tmp_path: Path) -> None:
     """A search-only scenario (no targets) is not "all targets herded" at once: it flies its
     whole duration (it stopped after 5 s)."""
-    text = SMALL.split("[[vehicles]]\nid = \"target1\"")[0]
+    text = SMALL.split('[[vehicles]]\nid = "target1"')[0]
     text += SMALL[SMALL.index("[[obstacles]]") :]
     scn = loads(text, source="search-only.toml", overrides=["timing.duration_s=12"])
     assert not scn.targets
