@@ -357,7 +357,10 @@ def run(
             captured = sum(1 for tr in tracks if tr.captured_s is not None)
             bar.update(t_now - t0, captured)
             herded = sum(1 for tr in tracks if tr.herded_s is not None)
-            if done_at is None and scn.targets and herded == len(scn.targets):
+            # The run ends 5 s after every target is herded, unless the scenario scripts
+            # faults: then the whole duration is flown, so that the faults and the mission's
+            # response to them happen (a spare took over after the target was parked).
+            if done_at is None and scn.targets and not scn.faults and herded == len(scn.targets):
                 done_at = t_now
             if done_at is not None and t_now - done_at >= 5.0:
                 break
