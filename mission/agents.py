@@ -176,6 +176,16 @@ class MissionConfig:
     capture_fresh_s : float
         A member counts as on its slot, and the leader declares a capture, only with an
         observation of the target at most this old [s] (no capture on a stale estimate).
+    reacquire_after_s, reacquire_speed_mps, reacquire_radius_max_m : float
+        A team UAV (leader or member) whose last observation of its target is older than
+        ``reacquire_after_s`` [s] searches for it: it flies at ``reacquire_speed_mps`` [m/s] to
+        random points (the mission's generator, clear of buildings, inside the targets' flight
+        box) within ``rho* + v_w age`` of the held estimate (``v_w`` the target's wander speed,
+        age the time since the observation), at most ``reacquire_radius_max_m`` [m], until a
+        team mate sees it again or ``lost_track_s`` ends the team. Why: a finder at 18 m/s
+        needs 28.6 m to stop, out of its 6 m track radius; the team then sat on slots about a
+        held estimate the target had left and disbanded after 30 s (5 of the 14 failed runs in
+        seeds 0-63 of the paper scenario). None: hold the slots.
     """
 
     roles: tuple[str, ...]
@@ -241,6 +251,9 @@ class MissionConfig:
     offer_retries: int = 5
     member_timeout_s: float = 5.0
     lost_track_s: float = 30.0
+    reacquire_after_s: float | None = 2.0
+    reacquire_speed_mps: float = 8.0
+    reacquire_radius_max_m: float = 40.0
     estimate_horizon_s: float = 1.0
     capture_fresh_s: float = 0.5
     ground_clearance_m: float = 1.0
@@ -379,6 +392,7 @@ class Mission:
         self._rake_off: FloatArray = np.zeros(0)
         self._rake_s = 0.0
         self._waypoint: dict[int, FloatArray] = {}
+        self._lost_wp: dict[int, FloatArray] = {}
         # Cooperative coverage map (``coverage``): per agent, its own view.
         self._grid: CoverageGrid | None = None
         self._swept: dict[int, FloatArray] = {}
@@ -1009,6 +1023,11 @@ class Mission:
                 g = None if e is None else (e[0] + self.cfg.rho_star_m * self._dirs[0], e[1])
             if g is not None:
                 goals[i] = g
+        for i in list(goals):
+            j = self._lead[i].target if i in self._lead else self._member[i].target
+            g = self._reacquire_goal(t_s, i, j, pos[i])
+            if g is not None:
+                goals[i] = g
         searching = [int(i) for i in self.searchers if self._alive[i] and int(i) not in goals]
         if searching:
             sp, sv = self._search_setpoints(searching, dt, pos, vel)
@@ -1052,6 +1071,33 @@ class Mission:
         far = ids[gap > self.cfg.setpoint_radius_m]
         out[far] = pos[far] + vel_sp[far] * self.cfg.setpoint_lead_s
         return out
+
+    def _reacquire_goal(
+        self, t_s: float, i: int, j: int, here: FloatArray
+    ) -> tuple[FloatArray, FloatArray] | None:
+        """Team UAV ``i``'s search goal for its lost target ``j`` (position (3,) [m], velocity
+        (3,) [m/s]), or None while its observation is fresh (see ``reacquire_after_s``)."""
+        cfg = self.cfg
+        e = self._est[i].get(j)
+        if cfg.reacquire_after_s is None or e is None or t_s - e[2] <= cfg.reacquire_after_s:
+            self._lost_wp.pop(i, None)
+            return None
+        age = t_s - e[2]
+        centre = e[0] + e[1] * cfg.estimate_horizon_s  # where the estimate is held
+        radius = min(cfg.rho_star_m + cfg.target_wander_speed_mps * age,
+                     cfg.reacquire_radius_max_m)  # fmt: skip
+        wp = self._lost_wp.get(i)
+        if wp is None or float(np.linalg.norm(wp - here)) <= 2.0:
+            lo, hi = self._search_box()
+            box_lo = np.clip(centre - radius, lo, hi)
+            box_hi = np.clip(centre + radius, lo, hi)
+            wp = random_waypoints(1, box_lo, np.maximum(box_hi, box_lo), self._rng,
+                                  self._obst, self._clear)[0]  # fmt: skip
+            self._lost_wp[i] = wp
+        to = wp - here
+        dist = float(np.linalg.norm(to))
+        speed = min(cfg.reacquire_speed_mps, float(self._vmax[i]))
+        return wp.copy(), (to / dist * speed if dist > 1e-9 else np.zeros(3))
 
     def _search_setpoints(
         self, ids: list[int], dt: float, pos: FloatArray, vel: FloatArray

@@ -391,3 +391,25 @@ def test_spare_searchers_go_back_to_searching_at_once():
     d0 = np.linalg.norm(x[spare, 0:3] - x[6, 0:3], axis=1)
     run(m, cfg, x, done["t_s"] + 2.0, t0=done["t_s"] + cfg.dt_s)
     assert np.all(np.linalg.norm(x[spare, 0:3] - x[6, 0:3], axis=1) > d0 + 10.0)
+
+
+@pytest.mark.parametrize("reacquire", [2.0, None])
+def test_a_team_that_loses_its_target_searches_about_the_estimate(reacquire):
+    """The team is complete about a target, which then jumps 14 m away, out of every member's
+    6 m track radius (a finder overshooting at 18 m/s loses it the same way). With the local
+    search the team sees it again and captures it; holding the slots about the stale estimate,
+    the leader gives up after lost_track_s (30 s)."""
+    target = (100.0, 100.0, 20.0)
+    near = [(100.0 + dx, 100.0 + dy, 20.0) for dx, dy in ((2.5, 0), (-5, 0), (0, 5), (0, -5))]
+    cfg, x = make(near, [target], reacquire_after_s=reacquire)
+    m = Mission(cfg, np.random.default_rng(0))
+    events, t = run(m, cfg, x, 5.0, until=lambda ev: first(ev, "team_complete") is not None)
+    assert first(events, "team_complete") is not None
+    x[4, 0:3] += (14.0, 0.0, 0.0)
+    later, _ = run(m, cfg, x, t + 40.0, t0=t + cfg.dt_s)
+    lost = first(later, "lost_target")
+    if reacquire is None:
+        assert lost is not None
+    else:
+        assert lost is None, [e["kind"] for e in later]
+        assert first(later, "captured") is not None
