@@ -22,7 +22,8 @@ vehicle's centre), rho0 = 1.2 m fixed, k_rep = 30, n = 2, unsaturated distance f
 ``"safe"`` (default): what zero collisions at 18 m/s need. rho0 = 1.2 m cannot stop a UAV at
 18 m/s: its braking distance at a = g tan 30 deg = 5.66 m/s^2 is 28.6 m (57 m closing head-on).
 
-- rho is the clearance: centre distance minus body radii minus ``margin_m``.
+- rho is the clearance: centre distance minus body radii minus ``margin_m`` (against buildings
+  and the ground ``building_margin_m``).
 - The influence radius grows with the closing speed w:  rho0_eff = rho0 + w tau + w^2 / (2 a),
   tau = ``response_time_s`` + dt (autopilot lag plus one mission period),
   a = ``brake_fraction`` x ``max_accel_mps2`` (x 2 for two vehicles that both brake).
@@ -106,7 +107,12 @@ class AvoidanceParams:
     dims : {2, 3}
         Axes of the distance factor (3: x, y, z; 2: the paper's x, y).
     margin_m : float
-        Safety margin added to the body radii ("safe") [m].
+        Safety margin added to the body radii between vehicles ("safe") [m].
+    building_margin_m : float
+        Safety margin added to the body radius against buildings and the ground ("safe") [m].
+        0.6 m: a UAV sliding round a cylinder at 2-5 m/s drifted up to 0.39 m past the braking
+        boundary (the constraint bounds the closing speed, not the drift of a curving path);
+        with the 0.3 m of the vehicle pairs, 2 of 136 paper-scenario runs grazed a wall.
     max_accel_mps2 : float
         Horizontal acceleration the vehicle can produce, g tan(30 deg) [m/s^2].
     brake_fraction : float
@@ -172,6 +178,7 @@ class AvoidanceParams:
     mode: Literal["paper", "safe"] = "safe"
     dims: int = 3
     margin_m: float = 0.3
+    building_margin_m: float = 0.6
     max_accel_mps2: float = G_MPS2 * float(np.tan(MAX_TILT_RAD))
     brake_fraction: float = 0.7
     response_time_s: float = 0.8
@@ -280,7 +287,9 @@ class Avoidance:
         self.decel_mps2 = params.brake_fraction * params.max_accel_mps2
         self.lead_time_s = self.dt_s if params.lead_time_s is None else params.lead_time_s
         self.margin_m = params.margin_m if self.safe else 0.0
-        self.offset_building = self.body_radius_m + self.margin_m if self.safe else np.zeros(self.n)
+        self.offset_building = (
+            self.body_radius_m + params.building_margin_m if self.safe else np.zeros(self.n)
+        )
         # Query reach: the influence radius at the largest possible closing speed.
         self.building_reach_m: FloatArray = np.full(self.n, params.rho0_m)
         self.pair_reach_m = params.rho0_m

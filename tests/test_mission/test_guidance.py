@@ -455,3 +455,19 @@ def test_member_on_its_slot_keeps_the_slot_setpoint_beside_a_jinking_target(lag:
     pos_sp, vel_sp = avoid(fast, rush, np.array([target + np.array([1.6, 0.0, 0.0]), target]), rush)
     assert avoid.last_active[0]
     assert -vel_sp[0, 0] < -rush[0, 0]  # slower toward the target than it was
+
+
+def test_building_margin_sets_the_stop_distance_from_a_wall() -> None:
+    """A UAV at 8 m/s with its goal behind a building stops in front of it; the building margin
+    (0.6 m by default, apart from the 0.3 m between vehicles) moves the stop out one for one."""
+    stops = []
+    for margin in (0.6, 0.3):
+        radius = np.full(1, 0.3)
+        avoid = Avoidance(CollisionWorld(BUILDING, radius),
+                          AvoidanceParams(building_margin_m=margin), np.full(1, 18.0), radius,
+                          DT_MISSION)  # fmt: skip
+        pos, vel = np.array([[20.0, 0.0, 10.0]]), np.array([[8.0, 0.0, 0.0]])
+        _, _, min_bld = fly(avoid, pos, vel, np.array([[60.0, 0.0, 10.0]]), 15.0, BUILDING)
+        stops.append(float(min_bld[0]))
+    assert stops[0] > 0.3 + 0.6
+    assert stops[0] - stops[1] == pytest.approx(0.3, abs=0.05)
