@@ -109,6 +109,7 @@ class _TargetTrack:
     herd_run_s: float | None = None
     captured_s: float | None = None
     herded_s: float | None = None
+    detected_s: float | None = None  # first detection, kept when a team disbands
     team: TeamInfo | None = None
     window: deque[tuple[FloatArray, FloatArray]] = field(default_factory=deque)
     last_distance_to_spot_m: float | None = None
@@ -316,6 +317,8 @@ class MetricsRecorder:
     def _team(self, t: FloatArray, pos: FloatArray, team: TeamInfo) -> None:
         track = self.targets.setdefault(team.target, _TargetTrack())
         track.team = team
+        if track.detected_s is None and team.detected_s is not None:
+            track.detected_s = team.detected_s
         p_t = pos[:, team.target, :]  # (k, 3)
         spot = np.asarray(team.spot_enu, dtype=np.float64)
         track.last_distance_to_spot_m = float(np.linalg.norm(p_t[-1] - spot))
@@ -373,7 +376,7 @@ class MetricsRecorder:
                     "leader": None if team.leader is None else self.names[team.leader],
                     "members": [self.names[v] for v in team.members],
                     "total_cost": team.total_cost,
-                    "detected_s": team.detected_s,
+                    "detected_s": track.detected_s,
                     "captured_s": track.captured_s,
                     "herded_s": track.herded_s,
                     "spot": [float(c) for c in np.asarray(team.spot_enu)],

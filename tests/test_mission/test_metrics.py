@@ -181,3 +181,19 @@ def test_k_d_tree_pairs_give_the_all_pairs_summary(block: int) -> None:
         summaries.append(rec.summary())
     assert summaries[0] == summaries[1]
     assert summaries[0]["collisions"] > 20
+
+
+def test_first_detection_is_kept_when_the_team_disbands() -> None:
+    """A team found its target at 1.5 s and then lost it (no leader, no detection time in the
+    current team record): the summary still says when the target was first detected."""
+    t, pos, team = formation_case(capture_start=4.0, herd_start=10.0)
+    rec = MetricsRecorder(
+        ["searcher"] * 4 + ["target"], list("labcT"), np.full(5, 0.3), np.zeros((0, 4)), 3.0
+    )
+    half = len(t) // 2
+    rec.update(t[:half], states_from(pos[:half]), [team])
+    gone = TeamInfo(target=4, spot_enu=team.spot_enu, phase=Phase.UNDETECTED, leader=None,
+                    members=(), slot_offsets_enu=np.zeros((0, 3)))  # fmt: skip
+    rec.update(t[half:], states_from(pos[half:]), [gone])
+    (tgt,) = rec.summary()["targets"]
+    assert tgt["detected_s"] == 1.5 and tgt["leader"] is None
