@@ -184,8 +184,8 @@ class MissionConfig:
         age the time since the observation), at most ``reacquire_radius_max_m`` [m], until a
         team mate sees it again or ``lost_track_s`` ends the team. Why: a finder at 18 m/s
         needs 28.6 m to stop, out of its 6 m track radius; the team then sat on slots about a
-        held estimate the target had left and disbanded after 30 s (5 of the 14 failed runs in
-        seeds 0-63 of the paper scenario). None: hold the slots.
+        held estimate the target had left and disbanded after 30 s (10 of the 25 failed runs
+        over 100 seeds of the paper scenario). None: hold the slots.
     """
 
     roles: tuple[str, ...]
