@@ -60,7 +60,9 @@ def test_quaternion_round_trip_and_matrix(e: tuple[float, float, float]) -> None
     eul = np.array(e)
     q = frames.euler_to_quaternion(eul)
     assert np.isclose(np.linalg.norm(q), 1.0)
-    np.testing.assert_allclose(frames.quaternion_to_euler(q), eul, atol=1e-9)
+    back = frames.quaternion_to_euler(q)
+    # The same angles up to whole turns: a yaw of -pi comes back as +pi.
+    np.testing.assert_allclose(np.angle(np.exp(1j * (back - eul))), 0.0, atol=1e-9)
     w, x, y, z = q
     r_q = np.array(
         [
