@@ -37,7 +37,7 @@ from mission.formation import (
     parking_spots,
     slot_directions,
 )
-from mission.guidance import Avoidance
+from mission.guidance import MAX_ACCEL_MPS2, Avoidance
 from mission.radio import Radio
 from mission.search import (
     CoverageGrid,
@@ -64,8 +64,6 @@ from mission.targets import (
 from mission.teams import Phase, TeamInfo
 
 AvoidFn = Callable[[FloatArray, FloatArray, FloatArray, FloatArray], tuple[FloatArray, FloatArray]]
-
-G_TAN30_MPS2 = 9.81 * float(np.tan(np.deg2rad(30.0)))  # the autopilot's largest tilt acceleration
 
 SEARCH_MODES = ("coverage", "band", "random", "rake", "lanes")
 SEARCHER = "searcher"
@@ -222,7 +220,7 @@ class MissionConfig:
     map_candidates: int = 48
     map_spread_m: float = 15.0
     map_turn_s: float = 1.0
-    map_turn_accel_mps2: float | None = G_TAN30_MPS2
+    map_turn_accel_mps2: float | None = MAX_ACCEL_MPS2
     lane_spacing_m: float | None = None
     rake_spacing_m: float | None = None
     sweep_half_width_m: float = 1.5

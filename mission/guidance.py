@@ -86,6 +86,7 @@ __all__ = ["Avoidance", "AvoidanceParams", "allowed_closing_speed", "stopping_di
 
 G_MPS2 = 9.81
 MAX_TILT_RAD = np.deg2rad(30.0)
+MAX_ACCEL_MPS2 = G_MPS2 * float(np.tan(MAX_TILT_RAD))  # horizontal, at the tilt limit
 
 
 @dataclass(frozen=True)
@@ -179,7 +180,7 @@ class AvoidanceParams:
     dims: int = 3
     margin_m: float = 0.3
     building_margin_m: float = 0.6
-    max_accel_mps2: float = G_MPS2 * float(np.tan(MAX_TILT_RAD))
+    max_accel_mps2: float = MAX_ACCEL_MPS2
     brake_fraction: float = 0.7
     response_time_s: float = 0.8
     distance_factor_cap_m: float | None = 5.0
@@ -187,7 +188,7 @@ class AvoidanceParams:
     lead_time_s: float | None = None
     repulsion_speed_fraction: float | None = 0.5
     repulsion_attraction_ratio: float | None = 1.0
-    command_accel_mps2: float | None = G_MPS2 * float(np.tan(MAX_TILT_RAD))
+    command_accel_mps2: float | None = MAX_ACCEL_MPS2
     sidestep_gain: float = 0.5
     ground_z_m: float | None = 0.0
     brake_priority: bool = True
