@@ -170,15 +170,24 @@ class MissionConfig:
         on a search leg keep the leg's goal).
     estimate_horizon_s : float
         A target estimate is extrapolated with its velocity for at most this long after its
-        observation, then held (velocity zero) [s].
+        observation, then held (velocity zero) [s]; the extrapolation stops on the faces of
+        the targets' flight box. A target wanders on straight legs (about 100 s long at
+        1.5 m/s), so a finder that overshot (it needs about 40 m to stop from 18 m/s) finds it
+        again where the team's slots about the prediction are. With 1 s (the estimate held at
+        once) seed 0 of the paper scenario lost its first target as the finder overshot; the
+        team searched about the held estimate while the target flew on along a straight leg
+        (49 m in 33 s) and the leader gave up after 30 s. With 15 s it was captured 23 s
+        after detection.
     capture_fresh_s : float
         A member counts as on its slot, and the leader declares a capture, only with an
         observation of the target at most this old [s] (no capture on a stale estimate).
     reacquire_after_s, reacquire_speed_mps, reacquire_radius_max_m : float
         A team UAV (leader or member) whose last observation of its target is older than
-        ``reacquire_after_s`` [s] searches for it: it flies at ``reacquire_speed_mps`` [m/s] to
-        random points (the mission's generator, clear of buildings, inside the targets' flight
-        box) within ``rho* + v_w age`` of the held estimate (``v_w`` the target's wander speed,
+        ``reacquire_after_s`` [s] (6 s: time to fly back onto the slots about the predicted
+        target, see ``estimate_horizon_s``) searches for it: it flies at
+        ``reacquire_speed_mps`` [m/s] to random points (the mission's generator, clear of
+        buildings, inside the targets' flight box) within ``rho* + v_w age`` of the estimate
+        (``v_w`` the target's wander speed,
         age the time since the observation), at most ``reacquire_radius_max_m`` [m], until a
         team mate sees it again or ``lost_track_s`` ends the team. Why: a finder at 18 m/s
         needs 28.6 m to stop, out of its 6 m track radius; the team then sat on slots about a
@@ -249,10 +258,10 @@ class MissionConfig:
     offer_retries: int = 5
     member_timeout_s: float = 5.0
     lost_track_s: float = 30.0
-    reacquire_after_s: float | None = 2.0
+    reacquire_after_s: float | None = 6.0
     reacquire_speed_mps: float = 8.0
     reacquire_radius_max_m: float = 40.0
-    estimate_horizon_s: float = 1.0
+    estimate_horizon_s: float = 15.0
     capture_fresh_s: float = 0.5
     ground_clearance_m: float = 1.0
 
@@ -604,9 +613,15 @@ class Mission:
         p, v, t_obs = e
         age = max(t_s - t_obs, 0.0)
         horizon = self.cfg.estimate_horizon_s
-        if age <= horizon:
-            return p + v * age, v
-        return p + v * horizon, np.zeros(3)
+        # The extrapolation stays in the targets' flight box (or the box grown to hold the
+        # observation: a herded target can be pushed out of it).
+        box_lo, box_hi = self._search_box()
+        lo, hi = np.minimum(box_lo, p), np.maximum(box_hi, p)
+        q = p + v * min(age, horizon)
+        inside = bool(np.all((q >= lo) & (q <= hi)))
+        if age <= horizon and inside:
+            return q, v
+        return np.clip(q, lo, hi), np.zeros(3)
 
     def _observed_recently(self, i: int, j: int, t_s: float) -> bool:
         """Whether agent ``i`` holds an observation of ``j`` at most ``capture_fresh_s`` old."""
@@ -1081,7 +1096,7 @@ class Mission:
             self._lost_wp.pop(i, None)
             return None
         age = t_s - e[2]
-        centre = e[0] + e[1] * cfg.estimate_horizon_s  # where the estimate is held
+        centre = self._estimate(i, j, t_s)[0]  # type: ignore[index]  # where it is held
         radius = min(cfg.rho_star_m + cfg.target_wander_speed_mps * age,
                      cfg.reacquire_radius_max_m)  # fmt: skip
         wp = self._lost_wp.get(i)

@@ -413,3 +413,30 @@ def test_a_team_that_loses_its_target_searches_about_the_estimate(reacquire):
     else:
         assert lost is None, [e["kind"] for e in later]
         assert first(later, "captured") is not None
+
+
+def test_the_estimate_flies_on_with_the_target_for_its_horizon_inside_the_flight_box():
+    """A lost target (the wander moves on straight legs) is predicted at constant velocity for
+    estimate_horizon_s, then held; the prediction never leaves the targets' flight box, and an
+    observation outside it (a target herded low) is not moved."""
+    cfg, x = make([(0.0, 0.0, 20.0)], [(100.0, 100.0, 20.0)], estimate_horizon_s=15.0)
+    m = Mission(cfg, np.random.default_rng(0))
+    m.tick(0.0, x)
+    lo, hi = m._search_box()
+    v = np.array([1.5, -1.0, 0.5])
+    m._store(0, 1, np.array([100.0, 100.0, 20.0]), v, 10.0)
+    p, vel = m._estimate(0, 1, 15.0)
+    assert np.allclose(p, [107.5, 95.0, 22.5]) and np.allclose(vel, v)
+    p, vel = m._estimate(0, 1, 40.0)  # past the horizon: held where 15 s took it
+    assert np.allclose(p, [122.5, 85.0, 27.5]) and np.allclose(vel, 0.0)
+    # Heading for the east wall at 3 m/s: stopped on the box face, not predicted through it.
+    m._store(0, 1, np.array([hi[0] - 6.0, 100.0, 20.0]), np.array([3.0, 0.0, 0.0]), 50.0)
+    p, vel = m._estimate(0, 1, 54.0)
+    assert np.isclose(p[0], hi[0]) and np.allclose(p[1:], [100.0, 20.0]) and np.allclose(vel, 0.0)
+    p, _ = m._estimate(0, 1, 51.0)
+    assert np.isclose(p[0], hi[0] - 3.0)
+    # Herded below the flight box's floor: the observation itself stands.
+    low = np.array([50.0, 50.0, lo[2] - 2.0])
+    m._store(0, 1, low, np.zeros(3), 60.0)
+    p, _ = m._estimate(0, 1, 61.0)
+    assert np.allclose(p, low)
