@@ -39,7 +39,7 @@ import tempfile
 import time
 from collections import defaultdict
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -181,7 +181,9 @@ def _raise_open_files(n_vehicles: int) -> None:
 
 
 # ----------------------------------------------------------------- workers
-def work_stack(scn_name: str, n_searchers: int, duration_s: float, physics: str) -> dict:
+def work_stack(
+    scn_name: str, n_searchers: int, duration_s: float, physics: Literal["fmu", "numpy"]
+) -> dict:
     """Full stack through ``scenarios.runner.run`` with stage timers."""
     from scenarios.loader import builtin, load
     from scenarios.runner import run

@@ -158,8 +158,13 @@ class MissionConfig:
     approach_gain_per_s, approach_decel_mps2 : float
         A UAV flying to a goal g moving at g' is commanded ``g' + min(K d, sqrt(2 a d)) e``
         (d the distance, e its direction): a linear approach of gain K [1/s] near the goal and,
-        with a given, a braking curve of deceleration a [m/s^2] farther out (2.5 m/s^2 stops
-        the closed-loop overshoot of the slots; None, the default, keeps the linear law: ``K d``).
+        with a given, a braking curve of deceleration a [m/s^2] farther out (None: the linear
+        law ``K d`` alone). The default 2.5 m/s^2: with the linear law, a team member 30 m off
+        its slot is commanded full speed and then more deceleration than the tilt limit gives;
+        after a finder overshot, its team flew back and forth through the target at 14-18 m/s,
+        10-60 m off it, and lost it (seed 28 of the paper scenario). With 2.5 m/s^2 the capture
+        of a wandering target by a complete team is unchanged (seeds 0-3: 12-15 s, linear law
+        12-16 s) and 3 of the 4 paper-scenario seeds that still failed (37, 43, 47) succeed.
         Near its slot the position setpoint is the slot itself, so the autopilot's position
         loop adds its own gain to K: with K = 1.5/s the members rang about slots next to a
         fleeing target (four UAVs about a wandering target, seeds 0-3: captured 27-53 s after
@@ -184,15 +189,18 @@ class MissionConfig:
     reacquire_after_s, reacquire_speed_mps, reacquire_radius_max_m : float
         A team UAV (leader or member) whose last observation of its target is older than
         ``reacquire_after_s`` [s] (6 s: time to fly back onto the slots about the predicted
-        target, see ``estimate_horizon_s``) searches for it: it flies at
-        ``reacquire_speed_mps`` [m/s] to random points (the mission's generator, clear of
-        buildings, inside the targets' flight box) within ``rho* + v_w age`` of the estimate
-        (``v_w`` the target's wander speed,
-        age the time since the observation), at most ``reacquire_radius_max_m`` [m], until a
-        team mate sees it again or ``lost_track_s`` ends the team. Why: a finder at 18 m/s
-        needs 28.6 m to stop, out of its 6 m track radius; the team then sat on slots about a
-        held estimate the target had left and disbanded after 30 s (10 of the 25 failed runs
-        over 100 seeds of the paper scenario). None: hold the slots.
+        target, see ``estimate_horizon_s``) searches for it: it flies at no more than
+        ``reacquire_speed_mps`` [m/s] (it once added the approach law on top and overshot its
+        points at 18 m/s) to random points (the mission's generator, clear of
+        buildings, inside the targets' flight box) within ``rho* + v_w age`` (per axis) of,
+        in turn, the predicted target (it flew on) and its last observation (it turned, or
+        the prediction was wrong); ``v_w`` is the target's wander speed, age the time since
+        the observation, the half-size at most ``reacquire_radius_max_m`` [m]. It searches
+        until a team mate sees the target again or ``lost_track_s`` ends the team. Why: a
+        finder at 18 m/s overshoots its 6 m track radius by tens of metres (about 40 m in
+        seed 0); the team then sat on slots about a held estimate the target had left and
+        disbanded after 30 s (10 of the 25 failed runs over 100 seeds of the paper
+        scenario). None: hold the slots.
     """
 
     roles: tuple[str, ...]
@@ -247,7 +255,7 @@ class MissionConfig:
     herd_alpha_max: float = 0.35
     herd_saturation_m: float = 3.0
     approach_gain_per_s: float = 0.7
-    approach_decel_mps2: float | None = None
+    approach_decel_mps2: float | None = 2.5
     setpoint_radius_m: float = 2.0
     setpoint_lead_s: float = 0.05
     park_radius_m: float = 1.0
@@ -400,6 +408,7 @@ class Mission:
         self._rake_s = 0.0
         self._waypoint: dict[int, FloatArray] = {}
         self._lost_wp: dict[int, FloatArray] = {}
+        self._lost_draws: dict[int, int] = {}
         # Cooperative coverage map (``coverage``): per agent, its own view.
         self._grid: CoverageGrid | None = None
         self._swept: dict[int, FloatArray] = {}
@@ -1036,11 +1045,13 @@ class Mission:
                 g = None if e is None else (e[0] + self.cfg.rho_star_m * self._dirs[0], e[1])
             if g is not None:
                 goals[i] = g
+        limit = {int(i): float(self._vmax[i]) for i in self.searchers}
         for i in list(goals):
             j = self._lead[i].target if i in self._lead else self._member[i].target
             g = self._reacquire_goal(t_s, i, j, pos[i])
             if g is not None:
                 goals[i] = g
+                limit[i] = min(limit[i], cfg.reacquire_speed_mps)
         searching = [int(i) for i in self.searchers if self._alive[i] and int(i) not in goals]
         if searching:
             sp, sv = self._search_setpoints(searching, dt, pos, vel)
@@ -1058,7 +1069,7 @@ class Mission:
                 speed = min(speed, float(np.sqrt(2.0 * a_app * dist)))
             v = goal_v + (err / dist * speed if dist > 1e-9 else 0.0)
             des_p[i] = goal
-            des_v[i] = _sat(v, float(self._vmax[i]))
+            des_v[i] = _sat(v, limit[i])
         self._target_setpoints(dt, pos, des_p, des_v)
         silent = ~self._alive
         des_p[silent] = pos[silent]
@@ -1094,23 +1105,26 @@ class Mission:
         e = self._est[i].get(j)
         if cfg.reacquire_after_s is None or e is None or t_s - e[2] <= cfg.reacquire_after_s:
             self._lost_wp.pop(i, None)
+            self._lost_draws.pop(i, None)
             return None
         age = t_s - e[2]
-        centre = self._estimate(i, j, t_s)[0]  # type: ignore[index]  # where it is held
         radius = min(cfg.rho_star_m + cfg.target_wander_speed_mps * age,
                      cfg.reacquire_radius_max_m)  # fmt: skip
         wp = self._lost_wp.get(i)
         if wp is None or float(np.linalg.norm(wp - here)) <= 2.0:
+            # Two hypotheses, drawn in turn: the target flew on (about the prediction) or it
+            # turned or was mispredicted (about the last observation).
+            draws = self._lost_draws.get(i, 0)
+            self._lost_draws[i] = draws + 1
+            pred = self._estimate(i, j, t_s)
+            centre = pred[0] if draws % 2 == 0 and pred is not None else e[0]
             lo, hi = self._search_box()
             box_lo = np.clip(centre - radius, lo, hi)
             box_hi = np.clip(centre + radius, lo, hi)
             wp = random_waypoints(1, box_lo, np.maximum(box_hi, box_lo), self._rng,
                                   self._obst, self._clear)[0]  # fmt: skip
             self._lost_wp[i] = wp
-        to = wp - here
-        dist = float(np.linalg.norm(to))
-        speed = min(cfg.reacquire_speed_mps, float(self._vmax[i]))
-        return wp.copy(), (to / dist * speed if dist > 1e-9 else np.zeros(3))
+        return wp.copy(), np.zeros(3)  # a fixed point, approached at reacquire_speed_mps
 
     def _search_setpoints(
         self, ids: list[int], dt: float, pos: FloatArray, vel: FloatArray

@@ -393,26 +393,73 @@ def test_spare_searchers_go_back_to_searching_at_once():
     assert np.all(np.linalg.norm(x[spare, 0:3] - x[6, 0:3], axis=1) > d0 + 10.0)
 
 
-@pytest.mark.parametrize("reacquire", [2.0, None])
-def test_a_team_that_loses_its_target_searches_about_the_estimate(reacquire):
-    """The team is complete about a target, which then jumps 14 m away, out of every member's
-    6 m track radius (a finder overshooting at 18 m/s loses it the same way). With the local
-    search the team sees it again and captures it; holding the slots about the stale estimate,
-    the leader gives up after lost_track_s (30 s)."""
-    target = (100.0, 100.0, 20.0)
+@pytest.mark.parametrize("predict", [True, False])
+def test_a_team_thrown_off_its_target_finds_it_again_on_its_predicted_leg(predict):
+    """The target wanders on a straight leg at 3 m/s; its team is complete about it and is then
+    thrown 25 m aside and held there for 5 s, out of every member's 6 m track radius (a finder
+    overshooting at 18 m/s loses it the same way, and needs about that long to come back).
+    Predicting the target at its observed velocity (15 s, the default), the team flies to slots
+    about where it is and captures it; holding the estimate where it was seen (the former 1 s
+    horizon), the leader gives up after lost_track_s (30 s). The local search is off in both,
+    to test the prediction alone; the target does not flee (sensing range 0.5 m: this
+    kinematic model changes its velocity at once, where the vehicle's 1 m/s^2 keeps it on its
+    leg while a searcher flashes past)."""
+    kw = {"estimate_horizon_s": 15.0 if predict else 1.0, "reacquire_after_s": None}
+    far = [(10.0, 10.0 + 10.0 * k, 20.0) for k in range(4)]
+    cfg, x = make(far, [(100.0, 100.0, 20.0)], target_wander_speed_mps=3.0,
+                  target_sensing_range_m=0.5, **kw)  # fmt: skip
+    m = Mission(cfg, np.random.default_rng(3))
+    t, dt = 0.0, cfg.dt_s
+    while t < 10.0:  # the target alone gets onto its wander leg (the searchers are held)
+        step(cfg, x, m.tick(t, x), dt)
+        x[:4, 0:3], x[:4, 3:6] = far, 0.0
+        m.drain_events()
+        t += dt
+    v = x[4, 3:6].copy()
+    assert np.linalg.norm(v) > 1.0
+    x[:4, 0:3] = x[4, 0:3] + [(2.5, 0, 0), (-5, 0, 0), (0, 5, 0), (0, -5, 0)]
+    events, t = run(m, cfg, x, t + 5.0, t0=t,
+                    until=lambda ev: first(ev, "team_complete") is not None)  # fmt: skip
+    assert first(events, "team_complete") is not None
+    events, t = run(m, cfg, x, t + 2.0, t0=t + dt)  # the team tracks it for 2 s
+    side = np.cross(v / np.linalg.norm(v), [0.0, 0.0, 1.0])
+    thrown = x[:4, 0:3] + 25.0 * side / np.linalg.norm(side)
+    t_free = t + 5.0
+    while t < t_free:
+        x[:4, 0:3], x[:4, 3:6] = thrown, 0.0
+        step(cfg, x, m.tick(t, x), dt)
+        t += dt
+    assert first(m.drain_events(), "captured") is None
+    later, _ = run(m, cfg, x, t + 40.0, t0=t)
+    lost = first(later, "lost_target")
+    if predict:
+        assert lost is None, [e["kind"] for e in later]
+        assert first(later, "captured") is not None
+    else:
+        assert lost is not None
+
+
+def test_a_team_searching_for_its_lost_target_flies_at_the_search_speed():
+    """The target vanishes from the team's sight (moved 30 m): after reacquire_after_s the team
+    searches about the prediction and the observation at no more than reacquire_speed_mps (the
+    approach law once came on top and the team overshot its points at 18 m/s)."""
     near = [(100.0 + dx, 100.0 + dy, 20.0) for dx, dy in ((2.5, 0), (-5, 0), (0, 5), (0, -5))]
-    cfg, x = make(near, [target], reacquire_after_s=reacquire)
+    cfg, x = make(near, [(100.0, 100.0, 20.0)], reacquire_speed_mps=8.0)
     m = Mission(cfg, np.random.default_rng(0))
     events, t = run(m, cfg, x, 5.0, until=lambda ev: first(ev, "team_complete") is not None)
     assert first(events, "team_complete") is not None
-    x[4, 0:3] += (14.0, 0.0, 0.0)
-    later, _ = run(m, cfg, x, t + 40.0, t0=t + cfg.dt_s)
-    lost = first(later, "lost_target")
-    if reacquire is None:
-        assert lost is not None
-    else:
-        assert lost is None, [e["kind"] for e in later]
-        assert first(later, "captured") is not None
+    x[4, 0:3] += (0.0, 0.0, 30.0)
+    speeds, dt = [], cfg.dt_s
+    t_end = t + 15.0
+    while t < t_end:
+        sp = m.tick(t, x)
+        if t > 9.0:
+            speeds.append(np.linalg.norm(sp.vel_enu[:4], axis=1))
+        step(cfg, x, sp, dt)
+        x[4, 0:3], x[4, 3:6] = (100.0, 100.0, 50.0), 0.0  # out of sight, still
+        t += dt
+    v = np.array(speeds)
+    assert v.max() <= 8.0 + 1e-9 and v.max() > 6.0
 
 
 def test_the_estimate_flies_on_with_the_target_for_its_horizon_inside_the_flight_box():
