@@ -74,3 +74,27 @@ def check_shape(name: str, array: object, shape: tuple[int | None, ...]) -> Floa
 def zeros(n: int) -> FloatArray:
     """A fleet state array of ``n`` vehicles at rest at the origin, shape ``(n, 12)``."""
     return np.zeros((n, N_STATE), dtype=np.float64)
+
+
+def predict_states(states: FloatArray, lead_s: float) -> FloatArray:
+    """States with positions carried ``lead_s`` ahead at their velocities: p + v lead.
+
+    Parameters
+    ----------
+    states : ndarray, shape (n, 12)
+        Fleet states (ENU positions [m] and velocities [m/s] in columns 0-5).
+    lead_s : float
+        Prediction time [s], >= 0: over a delayed link, the age of the telemetry plus the
+        delay of the setpoints computed from it.
+
+    Returns
+    -------
+    ndarray, shape (n, 12)
+        A copy; attitude, rates and velocities unchanged.
+    """
+    x = check_shape("states", states, (None, N_STATE))
+    if lead_s < 0.0:
+        raise ValueError(f"lead_s must be >= 0, got {lead_s}")
+    out = np.array(x, dtype=np.float64, copy=True)
+    out[:, 0:3] += lead_s * out[:, 3:6]
+    return out

@@ -27,7 +27,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from mission.fleet import FloatArray
+from mission.fleet import FloatArray, predict_states
 from scenarios.loader import ScenarioError, dump, load, resolve_signing_key, with_overrides
 from scenarios.results import RunWriter
 from scenarios.schema import Scenario
@@ -327,6 +327,7 @@ def run(
         ts_every = max(1, round(scn.timing.mission_rate_hz / scn.output.timeseries_rate_hz))
         duration = scn.timing.duration_s
         n_ticks = math.ceil(duration / scn.mission_period_s - 1e-9)
+        lead = scn.link.lead_s()
         done_at: float | None = None
         t_now = sim.time_s
         t0 = t_now
@@ -341,6 +342,8 @@ def run(
                     [{"t_s": t_now - t0, "kind": "fault", "fault": f.kind, "vehicle": f.vehicle}]
                 )
             states = link.states_enu
+            if lead > 0.0:  # decide on where the vehicles are when the setpoints arrive
+                states = predict_states(states, lead)
             sp = mission.tick(t_now - t0, states, link.alive)
             link.send_setpoints(sp.pos_enu, sp.vel_enu, sp.yaw_rad)
             t_blk, s_blk = sim.tick()
@@ -609,11 +612,13 @@ def fly(
         link.connect(timeout_s=30.0)
         link.start(takeoff_alt_m=float(np.min(scn.start_positions_enu_m()[:, 2])) or 5.0)
         period = scn.mission_period_s
+        lead = scn.link.lead_s()
         next_t = time.perf_counter()
         while t < scn.timing.duration_s and not stop.is_set():
             link.receive()
             states = link.states_enu
-            sp = mission.tick(t, states, link.alive)
+            sp = mission.tick(t, predict_states(states, lead) if lead > 0.0 else states,
+                              link.alive)  # fmt: skip
             link.send_setpoints(sp.pos_enu, sp.vel_enu, sp.yaw_rad)
             metrics.update(np.array([t]), states[None], mission.teams())
             writer.events(mission.drain_events())

@@ -240,6 +240,18 @@ class Link(_Section, frozen=True):
         Annotated[float, Meta(gt=0.0, le=60.0)],
         Meta(description="Vehicle holds position after this long without setpoints [s]."),
     ] = 0.5
+    telemetry_lead_s: Annotated[
+        Annotated[float, Meta(ge=0.0, le=10.0)] | None,
+        Meta(
+            description="The mission decides on vehicle states predicted this far ahead "
+            "(p + v lead) [s]: the telemetry's age plus the setpoints' delay. Default: twice "
+            "latency_s (the injected delay, both ways); set it for a real link's delay."
+        ),
+    ] = None
+
+    def lead_s(self) -> float:
+        """The telemetry lead [s]: ``telemetry_lead_s``, or twice ``latency_s``."""
+        return 2.0 * self.latency_s if self.telemetry_lead_s is None else self.telemetry_lead_s
 
 
 class VehiclePorts(NamedTuple):

@@ -182,5 +182,11 @@ def test_paper_scenario_completes_with_lossy_links_and_radio(tmp_path: Path) -> 
     ts = read_timeseries(tmp_path)
     assert np.all(ts["modes"] == "OFFBOARD"), sorted(set(ts["modes"].ravel().tolist()))
     searchers = [k for k, r in enumerate(ts["roles"]) if r == "searcher"]
-    speed = np.linalg.norm(ts["states"][:, searchers, 3:6], axis=2)
-    assert speed.mean() > 5.0
+    # Every searcher flew (a mean speed over the fleet was the check here; with the telemetry
+    # lead the first capture comes at 300 s and teams on slots hover, so it fell to 3.6 m/s).
+    pos = ts["states"][:, searchers, 0:3]
+    path = np.linalg.norm(np.diff(pos, axis=0), axis=2).sum(axis=0)
+    assert np.all(path > 500.0), path
+    assert np.all(np.linalg.norm(ts["states"][:, searchers, 3:6], axis=2).max(axis=0) > 10.0)
+    # With the lead (twice the 100 ms) one target is captured and herded in these 900 s.
+    assert any(t["herded_s"] is not None for t in summary["targets"]), summary["targets"]

@@ -64,6 +64,27 @@ def test_wandering_target_is_captured_within_two_minutes_of_the_team(tmp_path: P
     assert summary["success"] is True
 
 
+@pytest.mark.parametrize("lead", [None, 0.0])
+def test_capture_over_a_delayed_link_needs_the_telemetry_lead(
+    tmp_path: Path, lead: float | None
+) -> None:
+    """50 ms each way on every MAVLink packet: the slots come from target telemetry 50 ms old
+    and the setpoints reach the members 50 ms later. Deciding on states predicted by both
+    delays (the default lead, 2 x 50 ms) the team captures the fleeing wanderer; on the raw
+    telemetry one member rings 1-2.5 m about its slot and there is no capture in 60 s."""
+    sets = ["link.latency_s=0.05", "timing.duration_s=60"]
+    if lead is not None:
+        sets.append(f"link.telemetry_lead_s={lead}")
+    scn = load(DATA / "encircle-wanderer.toml", overrides=sets)
+    summary = run(scn, out_dir=tmp_path)
+    assert summary["collisions"] == 0
+    (t,) = summary["targets"]
+    if lead is None:
+        assert t["captured_s"] is not None and t["captured_s"] < 30.0, t
+    else:
+        assert t["captured_s"] is None, t
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("flavour", ["px4", "ardupilot"])
 def test_small_scenario_captured_and_herded_with_each_autopilot_flavour(

@@ -167,3 +167,16 @@ def test_mavlink_repr_hides_the_signing_key() -> None:
         Scenario,
     )
     assert key not in repr(scn)
+
+
+def test_the_telemetry_lead_defaults_to_the_link_delay_both_ways() -> None:
+    scn = loader.load(loader.builtin("paper-table4"), overrides=["link.latency_s=0.1"])
+    assert scn.link.lead_s() == pytest.approx(0.2)
+    assert loader.load(loader.builtin("paper-table4")).link.lead_s() == 0.0
+    scn = loader.load(
+        loader.builtin("paper-table4"),
+        overrides=["link.latency_s=0.1", "link.telemetry_lead_s=0.35"],
+    )
+    assert scn.link.lead_s() == pytest.approx(0.35)
+    with pytest.raises(loader.ScenarioError):
+        loader.load(loader.builtin("paper-table4"), overrides=["link.telemetry_lead_s=-1"])
