@@ -194,13 +194,6 @@ def test_paper_scenario_seed0_safe_and_first_target_herded(
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    reason="seed 0 at the current code: target1 is detected at 343 s, the finder overshoots out "
-    "of its track radius and the team's local search does not see it again within "
-    "lost_track_s (30 s); it is not found again by the 3600 s cap. target2 is captured and "
-    "herded (the test above). Over seeds see the README's sweep.",
-    strict=False,
-)
 def test_paper_scenario_seed0_acceptance(paper_run: tuple[dict[str, Any], Path]) -> None:
     """Issue acceptance: both targets captured by four UAVs each and herded, within 1 m of their
     spots, formation radius error under 0.05 m, zero collisions."""
