@@ -16,8 +16,10 @@ from __future__ import annotations
 
 import ctypes
 import math
+import os
 import shutil
 import tempfile
+import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
@@ -52,6 +54,58 @@ def _status_name(status: int) -> str:
     if 0 <= status < len(_STATUS_NAMES):
         return _STATUS_NAMES[status]
     return f"status {status}"
+
+
+UNZIP_PREFIX = "encircle-fmu-"
+OWNER_FILE = "owner.pid"
+LEGACY_AGE_S = 86400.0
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # someone else's process
+    return True
+
+
+def remove_stale_unzipdirs(root: str | Path | None = None) -> list[Path]:
+    """Delete FMU extraction folders left by processes that died without ``close``.
+
+    A master writes its process id into its folder (``owner.pid``); a folder whose owner is
+    gone is removed, and one without the file (older versions) once it is a day old. A killed
+    sweep worker otherwise leaves one folder (about 100 kB) per run in the temporary directory.
+
+    Parameters
+    ----------
+    root : str or Path, optional
+        Where to look (default: the temporary directory).
+
+    Returns
+    -------
+    list of Path
+        The folders removed.
+    """
+    base = Path(root) if root is not None else Path(tempfile.gettempdir())
+    removed: list[Path] = []
+    now = time.time()
+    for d in base.glob(UNZIP_PREFIX + "*"):
+        try:
+            if not d.is_dir() or d.is_symlink():
+                continue
+            owner = d / OWNER_FILE
+            if owner.is_file():
+                stale = not _pid_alive(int(owner.read_text(encoding="ascii").strip()))
+            else:
+                stale = now - d.stat().st_mtime > LEGACY_AGE_S
+        except (OSError, ValueError):
+            continue  # vanished meanwhile, or not ours to judge
+        if stale:
+            shutil.rmtree(d, ignore_errors=True)
+            removed.append(d)
+    return removed
 
 
 class FmuError(RuntimeError):
@@ -185,7 +239,9 @@ class CosimMaster:
         if missing:
             raise ValueError(f"{path}: the FMU lacks the variables {missing}")
 
-        self._unzipdir = tempfile.mkdtemp(prefix="encircle-fmu-")
+        remove_stale_unzipdirs()
+        self._unzipdir = tempfile.mkdtemp(prefix=UNZIP_PREFIX)
+        Path(self._unzipdir, OWNER_FILE).write_text(str(os.getpid()), encoding="ascii")
         try:
             self._open(path, md, vrs, par, x0_arr)
         except BaseException:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ctypes
 import pickle
+from pathlib import Path
 
 import fmpy
 import numpy as np
@@ -227,3 +228,44 @@ def test_fmu_itself_returns_error_and_logs_on_nan(tmp_path: object) -> None:
     assert rec.messages and rec.messages[-1][0] == 3
     assert "U2" in rec.messages[-1][1] and "not finite" in rec.messages[-1][1]
     slave.freeInstance()
+
+
+def test_a_killed_master_leaves_a_folder_the_next_master_removes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """SIGKILL skips close(): the extraction folder stays behind with its owner's pid; the next
+    master in any process removes it (and older, pid-less folders once a day old), never a
+    live owner's."""
+    import os
+    import subprocess
+    import sys
+    import tempfile
+    import time
+
+    from bridge.cosim import OWNER_FILE, remove_stale_unzipdirs
+
+    code = (
+        "import os, signal, numpy as np\n"
+        "from bridge.cosim import CosimMaster\n"
+        "m = CosimMaster(1, {'m': 1.0}, np.zeros((1, 12)), 0.01)\n"
+        "os.kill(os.getpid(), signal.SIGKILL)\n"
+    )
+    env = {**os.environ, "TMPDIR": str(tmp_path)}
+    proc = subprocess.run([sys.executable, "-c", code], env=env, timeout=120)
+    assert proc.returncode == -9
+    (left,) = tmp_path.glob("encircle-fmu-*")
+    assert (left / OWNER_FILE).read_text().strip().isdigit()
+    live = tmp_path / "encircle-fmu-live"
+    live.mkdir()
+    (live / OWNER_FILE).write_text(str(os.getpid()))
+    old, fresh = tmp_path / "encircle-fmu-old", tmp_path / "encircle-fmu-fresh"
+    old.mkdir()
+    fresh.mkdir()
+    os.utime(old, (time.time() - 2 * 86400, time.time() - 2 * 86400))
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    with hover_fleet(1):
+        assert not left.exists() and not old.exists()
+        assert live.exists() and fresh.exists()
+        assert len(list(tmp_path.glob("encircle-fmu-*"))) == 3  # live, fresh and this one's
+    assert len(list(tmp_path.glob("encircle-fmu-*"))) == 2
+    assert remove_stale_unzipdirs(tmp_path) == []
