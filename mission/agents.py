@@ -365,6 +365,7 @@ class Mission:
         self._avoid = avoid
         self._vmax = check_shape("max_speed_mps", cfg.max_speed_mps, (n,))
         self._lo = check_shape("arena_min_enu_m", cfg.arena_min_enu_m, (3,))
+        self._box: tuple[FloatArray, FloatArray] | None = None
         self._hi = check_shape("arena_max_enu_m", cfg.arena_max_enu_m, (3,))
         self.searchers = np.array([i for i, r in enumerate(cfg.roles) if r == SEARCHER], dtype=int)
         self.targets = np.array([i for i, r in enumerate(cfg.roles) if r == TARGET], dtype=int)
@@ -546,15 +547,18 @@ class Mission:
         return given
 
     def _search_box(self) -> tuple[FloatArray, FloatArray]:
-        """Where targets can be: the targets' flight box (lanes start half a spacing inside)."""
-        params = TargetParams(
-            alt_min_m=self.cfg.target_alt_min_m,
-            alt_max_m=self.cfg.target_alt_max_m,
-            margin_m=self.cfg.target_margin(),
-        )
-        lo, hi = flight_box(self._lo, self._hi, params)
-        lo[2] = max(lo[2], self._lo[2] + self.cfg.ground_clearance_m)
-        return lo, np.maximum(hi, lo)
+        """Where targets can be: the targets' flight box (lanes start half a spacing inside).
+        Computed once (every estimate is clipped to it); copies are returned."""
+        if self._box is None:
+            params = TargetParams(
+                alt_min_m=self.cfg.target_alt_min_m,
+                alt_max_m=self.cfg.target_alt_max_m,
+                margin_m=self.cfg.target_margin(),
+            )
+            lo, hi = flight_box(self._lo, self._hi, params)
+            lo[2] = max(lo[2], self._lo[2] + self.cfg.ground_clearance_m)
+            self._box = (lo, np.maximum(hi, lo))
+        return self._box[0].copy(), self._box[1].copy()
 
     def _waypoint_box(self) -> tuple[FloatArray, FloatArray]:
         """``band``: where the targets fly; ``random``: the whole arena (2 m margin)."""
