@@ -474,6 +474,9 @@ class Mission:
         des_p, des_v = self._desired(t_s, dt, pos, vel)
         if isinstance(self._avoid, Avoidance):
             self._avoid.set_silent(~self._alive)
+            may_pass = np.ones(self.n, dtype=bool)  # all but team UAVs
+            may_pass[[*self._lead, *self._member]] = False
+            self._avoid.set_passing(may_pass)
         if self._avoid is not None:
             des_p, des_v = self._avoid(pos, vel, des_p, des_v)
         des_p = self._velocity_tracking(pos, des_p, des_v)

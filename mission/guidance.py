@@ -65,7 +65,7 @@ vehicle's centre), rho0 = 1.2 m fixed, k_rep = 30, n = 2, unsaturated distance f
 - Against targets, a braking bound is left out while the vehicle's course (measured and
   commanded relative velocity, straight on) misses the target's centre by at least
   ``target_pass_miss_m``: the head-on rule would hold a passing searcher outside the detection
-  radius.
+  radius. Only vehicles marked by ``set_passing`` (the mission: all but team UAVs) get this.
 - The distance factor is capped at ``distance_factor_cap_m`` so that a goal 100 m away does not
   make the repulsion 10^4 times stronger than next to the goal.
 """
@@ -341,6 +341,7 @@ class Avoidance:
         self.last_active = np.zeros(self.n, dtype=bool)
         self._last_cmd = np.zeros((self.n, 3))
         self.silent = np.zeros(self.n, dtype=bool)
+        self.may_pass = np.ones(self.n, dtype=bool)
 
     def set_silent(self, silent: NDArray[np.bool_]) -> None:
         """Mark vehicles whose link went silent, shape (n,) bool: they no longer yield.
@@ -352,6 +353,20 @@ class Avoidance:
         if mask.shape != (self.n,):
             raise ValueError(f"silent: expected shape ({self.n},), got {mask.shape}")
         self.silent = mask.copy()
+
+    def set_passing(self, may_pass: NDArray[np.bool_]) -> None:
+        """Mark the vehicles that may pass a target on a miss course, shape (n,) bool (default
+        all; see ``AvoidanceParams.target_pass_miss_m``).
+
+        The mission leaves it to searchers on a search leg (they must cross the 3 m detection
+        radius). A team UAV has no such need: it sits at rho* and sees its target out to the
+        track radius; searching for its lost target on the miss rule, one flew through the
+        target at 9 m/s when the target swerved into a course that had missed by 2.5 m.
+        """
+        mask = np.asarray(may_pass, dtype=bool)
+        if mask.shape != (self.n,):
+            raise ValueError(f"may_pass: expected shape ({self.n},), got {mask.shape}")
+        self.may_pass = mask.copy()
 
     def __call__(
         self,
@@ -452,7 +467,7 @@ class Avoidance:
             # visit them in this order, vehicle by vehicle.
             can_bind = bound < self.max_speed_mps[veh]
             if prm.target_pass_miss_m is not None and mixed.any():
-                mx = np.flatnonzero(mixed)  # searcher-target rows only
+                mx = np.flatnonzero(mixed & self.may_pass[veh])  # searcher-target rows only
                 r = toward[mx] * dist[mx, None]
                 miss = prm.target_pass_miss_m
                 passing = (_miss_distance(r, v[veh[mx]] - vq[mx]) >= miss) & (

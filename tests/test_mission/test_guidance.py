@@ -146,6 +146,22 @@ def test_pass_gate_off_keeps_the_searcher_outside() -> None:
     assert min_pair > 3.0
 
 
+def test_a_vehicle_not_allowed_to_pass_is_braked_on_a_miss_course() -> None:
+    # The same 2.5 m pass by a team UAV (set_passing False: it need not cross the detection
+    # radius): braked as on a collision course, held off beyond 3 m like the gate off.
+    coop = np.array([True, False])
+    avoid = make(2, np.zeros((0, 4)), cooperative=coop)
+    avoid.set_passing(np.array([False, True]))
+    target = np.array([80.0, 0.0, 10.0])
+    pos = np.array([[0.0, 2.5, 10.0], target])
+    vel = np.array([[18.0, 0, 0], [0.0, 0, 0]])
+    goal = np.array([[200.0, 2.5, 10.0], target])
+    _, min_pair, _ = fly(avoid, pos, vel, goal, 12.0, np.zeros((0, 4)))
+    assert min_pair > 3.0
+    with pytest.raises(ValueError, match="may_pass"):
+        avoid.set_passing(np.ones(3, dtype=bool))
+
+
 def test_raw_goal_behind_a_building_is_not_passed_through_at_rest() -> None:
     # At rest 12 m in front of a building, the goal 40 m behind it. The slew-limited command
     # (close to the measured velocity) breaks no braking bound yet, but the raw goal would make
