@@ -188,8 +188,9 @@ class MissionConfig:
         observation of the target at most this old [s] (no capture on a stale estimate).
     reacquire_after_s, reacquire_speed_mps, reacquire_radius_max_m : float
         A team UAV (leader or member) whose last observation of its target is older than
-        ``reacquire_after_s`` [s] (6 s: time to fly back onto the slots about the predicted
-        target, see ``estimate_horizon_s``) searches for it: it flies at no more than
+        ``reacquire_after_s`` [s] and which is within the track radius of its slot about the
+        predicted target (it looked where the target should be; see ``estimate_horizon_s``),
+        or whose observation is three times that old, searches for it: it flies at no more than
         ``reacquire_speed_mps`` [m/s] (it once added the approach law on top and overshot its
         points at 18 m/s) to random points (the mission's generator, clear of
         buildings, inside the targets' flight box) within ``rho* + v_w age`` (per axis) of,
@@ -474,8 +475,12 @@ class Mission:
         des_p, des_v = self._desired(t_s, dt, pos, vel)
         if isinstance(self._avoid, Avoidance):
             self._avoid.set_silent(~self._alive)
-            may_pass = np.ones(self.n, dtype=bool)  # all but team UAVs
-            may_pass[[*self._lead, *self._member]] = False
+            # All but team UAVs searching for their lost target: on their slots the gate keeps
+            # a member beside a jinking target from being braked off its slot (with it cleared
+            # for every team UAV, seed 0 captured its second target 1270 s after the team was
+            # complete instead of 33 s).
+            may_pass = np.ones(self.n, dtype=bool)
+            may_pass[list(self._lost_wp)] = False
             self._avoid.set_passing(may_pass)
         if self._avoid is not None:
             des_p, des_v = self._avoid(pos, vel, des_p, des_v)
@@ -1055,7 +1060,7 @@ class Mission:
         limit = {int(i): float(self._vmax[i]) for i in self.searchers}
         for i in list(goals):
             j = self._lead[i].target if i in self._lead else self._member[i].target
-            g = self._reacquire_goal(t_s, i, j, pos[i])
+            g = self._reacquire_goal(t_s, i, j, pos[i], goals[i][0])
             if g is not None:
                 goals[i] = g
                 limit[i] = min(limit[i], cfg.reacquire_speed_mps)
@@ -1104,10 +1109,11 @@ class Mission:
         return out
 
     def _reacquire_goal(
-        self, t_s: float, i: int, j: int, here: FloatArray
+        self, t_s: float, i: int, j: int, here: FloatArray, slot: FloatArray
     ) -> tuple[FloatArray, FloatArray] | None:
         """Team UAV ``i``'s search goal for its lost target ``j`` (position (3,) [m], velocity
-        (3,) [m/s]), or None while its observation is fresh (see ``reacquire_after_s``)."""
+        (3,) [m/s]), or None while its observation is fresh (see ``reacquire_after_s``) or
+        while it is still on its way to its slot ``slot`` (3,) [m] about the prediction."""
         cfg = self.cfg
         e = self._est[i].get(j)
         if cfg.reacquire_after_s is None or e is None or t_s - e[2] <= cfg.reacquire_after_s:
@@ -1115,6 +1121,13 @@ class Mission:
             self._lost_draws.pop(i, None)
             return None
         age = t_s - e[2]
+        # Look where the prediction says first: a finder that overshot needs 8-10 s to come
+        # back, and searching random points on the way it passed 6-13 m from its target and
+        # never within its 6 m track radius (seed 61). A UAV that cannot reach its slot
+        # searches all the same after three times the delay.
+        on_slot = float(np.linalg.norm(here - slot)) <= self._track_r
+        if i not in self._lost_wp and not on_slot and age <= 3.0 * cfg.reacquire_after_s:
+            return None
         radius = min(cfg.rho_star_m + cfg.target_wander_speed_mps * age,
                      cfg.reacquire_radius_max_m)  # fmt: skip
         wp = self._lost_wp.get(i)

@@ -65,7 +65,8 @@ vehicle's centre), rho0 = 1.2 m fixed, k_rep = 30, n = 2, unsaturated distance f
 - Against targets, a braking bound is left out while the vehicle's course (measured and
   commanded relative velocity, straight on) misses the target's centre by at least
   ``target_pass_miss_m``: the head-on rule would hold a passing searcher outside the detection
-  radius. Only vehicles marked by ``set_passing`` (the mission: all but team UAVs) get this.
+  radius. Only vehicles marked by ``set_passing`` get this (the mission: all but team UAVs searching
+  for their lost target).
 - The distance factor is capped at ``distance_factor_cap_m`` so that a goal 100 m away does not
   make the repulsion 10^4 times stronger than next to the goal.
 """
@@ -358,10 +359,10 @@ class Avoidance:
         """Mark the vehicles that may pass a target on a miss course, shape (n,) bool (default
         all; see ``AvoidanceParams.target_pass_miss_m``).
 
-        The mission leaves it to searchers on a search leg (they must cross the 3 m detection
-        radius). A team UAV has no such need: it sits at rho* and sees its target out to the
-        track radius; searching for its lost target on the miss rule, one flew through the
-        target at 9 m/s when the target swerved into a course that had missed by 2.5 m.
+        The mission clears it for team UAVs searching for their lost target: they need not
+        cross the 3 m detection radius (they see their target out to the track radius), and
+        on the miss rule one flew through its target at 9 m/s when the target swerved into a
+        course that had missed it by 2.5 m.
         """
         mask = np.asarray(may_pass, dtype=bool)
         if mask.shape != (self.n,):
