@@ -393,8 +393,10 @@ def test_spare_searchers_go_back_to_searching_at_once():
     assert np.all(np.linalg.norm(x[spare, 0:3] - x[6, 0:3], axis=1) > d0 + 10.0)
 
 
-@pytest.mark.parametrize("predict", [True, False])
-def test_a_team_thrown_off_its_target_finds_it_again_on_its_predicted_leg(predict):
+@pytest.mark.parametrize(
+    ("predict", "search", "held_s"), [(True, False, 5.0), (False, False, 5.0), (True, True, 9.0)]
+)
+def test_a_team_thrown_off_its_target_finds_it_again_on_its_predicted_leg(predict, search, held_s):
     """The target wanders on a straight leg at 3 m/s; its team is complete about it and is then
     thrown 25 m aside and held there for 5 s, out of every member's 6 m track radius (a finder
     overshooting at 18 m/s loses it the same way, and needs about that long to come back).
@@ -403,8 +405,11 @@ def test_a_team_thrown_off_its_target_finds_it_again_on_its_predicted_leg(predic
     horizon), the leader gives up after lost_track_s (30 s). The local search is off in both,
     to test the prediction alone; the target does not flee (sensing range 0.5 m: this
     kinematic model changes its velocity at once, where the vehicle's 1 m/s^2 keeps it on its
-    leg while a searcher flashes past)."""
-    kw = {"estimate_horizon_s": 15.0 if predict else 1.0, "reacquire_after_s": None}
+    leg while a searcher flashes past). With the local search on (the default) and the team
+    held away 9 s, longer than reacquire_after_s (6 s), it still flies to its slots about the
+    prediction first (the search starts only once it is there without seeing the target)."""
+    kw = {"estimate_horizon_s": 15.0 if predict else 1.0,
+          "reacquire_after_s": 6.0 if search else None}  # fmt: skip
     far = [(10.0, 10.0 + 10.0 * k, 20.0) for k in range(4)]
     cfg, x = make(far, [(100.0, 100.0, 20.0)], target_wander_speed_mps=3.0,
                   target_sensing_range_m=0.5, **kw)  # fmt: skip
@@ -424,7 +429,7 @@ def test_a_team_thrown_off_its_target_finds_it_again_on_its_predicted_leg(predic
     events, t = run(m, cfg, x, t + 2.0, t0=t + dt)  # the team tracks it for 2 s
     side = np.cross(v / np.linalg.norm(v), [0.0, 0.0, 1.0])
     thrown = x[:4, 0:3] + 25.0 * side / np.linalg.norm(side)
-    t_free = t + 5.0
+    t_free = t + held_s
     while t < t_free:
         x[:4, 0:3], x[:4, 3:6] = thrown, 0.0
         step(cfg, x, m.tick(t, x), dt)
