@@ -467,6 +467,29 @@ def test_a_team_searching_for_its_lost_target_flies_at_the_search_speed():
     assert v.max() <= 8.0 + 1e-9 and v.max() > 6.0
 
 
+def test_team_members_far_from_their_slots_approach_on_a_braking_curve():
+    """A member 30 m from its slot is commanded at most sqrt(2 a d) (a = 2.5 m/s^2) faster than
+    its slot moves, not the linear law's 0.7/s x 30 m = 21 m/s (cut to 18 m/s), which asks for
+    more deceleration near the slot than the tilt limit gives (teams flew back and forth through
+    their target)."""
+    searchers = [(102.5, 100.0, 20.0), (130.0, 100.0, 20.0), (100.0, 130.0, 20.0),
+                 (70.0, 100.0, 20.0)]  # fmt: skip
+    cfg, x = make(searchers, [(100.0, 100.0, 20.0)])
+    m = Mission(cfg, np.random.default_rng(0))
+    events, t = run(m, cfg, x, 5.0, move=False,
+                    until=lambda ev: first(ev, "team_complete") is not None)  # fmt: skip
+    assert first(events, "team_complete") is not None
+    sp = m.tick(t + cfg.dt_s, x)
+    team = m.teams()[0]
+    for u in team.members[1:]:
+        slot = m._team_slot_goal(u, 4, m._member[u].slot, m._member[u].phase, t + cfg.dt_s)
+        assert slot is not None
+        d = float(np.linalg.norm(slot[0] - x[u, 0:3]))
+        assert d > 20.0
+        rel = float(np.linalg.norm(sp.vel_enu[u] - slot[1]))
+        assert rel <= np.sqrt(2.0 * 2.5 * d) + 1e-6 and rel < 15.0, (u, d, rel)
+
+
 def test_the_estimate_flies_on_with_the_target_for_its_horizon_inside_the_flight_box():
     """A lost target (the wander moves on straight legs) is predicted at constant velocity for
     estimate_horizon_s, then held; the prediction never leaves the targets' flight box, and an
