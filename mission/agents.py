@@ -556,7 +556,13 @@ class Mission:
 
     def _search_box(self) -> tuple[FloatArray, FloatArray]:
         """Where targets can be: the targets' flight box (lanes start half a spacing inside).
-        Computed once (every estimate is clipped to it); copies are returned."""
+        Copies of :meth:`_flight_box`."""
+        lo, hi = self._flight_box()
+        return lo.copy(), hi.copy()
+
+    def _flight_box(self) -> tuple[FloatArray, FloatArray]:
+        """The targets' flight box, computed once and shared (read only: every estimate is
+        clipped to it, each tick)."""
         if self._box is None:
             params = TargetParams(
                 alt_min_m=self.cfg.target_alt_min_m,
@@ -566,7 +572,7 @@ class Mission:
             lo, hi = flight_box(self._lo, self._hi, params)
             lo[2] = max(lo[2], self._lo[2] + self.cfg.ground_clearance_m)
             self._box = (lo, np.maximum(hi, lo))
-        return self._box[0].copy(), self._box[1].copy()
+        return self._box
 
     def _waypoint_box(self) -> tuple[FloatArray, FloatArray]:
         """``band``: where the targets fly; ``random``: the whole arena (2 m margin)."""
@@ -636,7 +642,7 @@ class Mission:
         horizon = self.cfg.estimate_horizon_s
         # The extrapolation stays in the targets' flight box (or the box grown to hold the
         # observation: a herded target can be pushed out of it).
-        box_lo, box_hi = self._search_box()
+        box_lo, box_hi = self._flight_box()
         lo, hi = np.minimum(box_lo, p), np.maximum(box_hi, p)
         q = p + v * min(age, horizon)
         inside = bool(np.all((q >= lo) & (q <= hi)))
@@ -1057,7 +1063,7 @@ class Mission:
                 g = None if e is None else (e[0] + self.cfg.rho_star_m * self._dirs[0], e[1])
             if g is not None:
                 goals[i] = g
-        limit = {int(i): float(self._vmax[i]) for i in self.searchers}
+        limit = np.array(self._vmax, dtype=np.float64)  # [m/s], lowered for a local search
         for i in list(goals):
             j = self._lead[i].target if i in self._lead else self._member[i].target
             g = self._reacquire_goal(t_s, i, j, pos[i], goals[i][0])
@@ -1081,7 +1087,7 @@ class Mission:
                 speed = min(speed, float(np.sqrt(2.0 * a_app * dist)))
             v = goal_v + (err / dist * speed if dist > 1e-9 else 0.0)
             des_p[i] = goal
-            des_v[i] = _sat(v, limit[i])
+            des_v[i] = _sat(v, float(limit[i]))
         self._target_setpoints(dt, pos, des_p, des_v)
         silent = ~self._alive
         des_p[silent] = pos[silent]

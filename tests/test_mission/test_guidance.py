@@ -130,6 +130,17 @@ def test_fast_searcher_passes_a_target_within_detection_range(miss: float) -> No
         assert traj[-1, 0, 0] > target[0] + 10.0  # past it, not stopped in front of it
 
 
+def pass_at_2_5_m(avoid: Avoidance) -> float:
+    """A searcher at 18 m/s on a course missing a hovering target by 2.5 m: the closest
+    centre distance [m] over 12 s."""
+    target = np.array([80.0, 0.0, 10.0])
+    pos = np.array([[0.0, 2.5, 10.0], target])
+    vel = np.array([[18.0, 0, 0], [0.0, 0, 0]])
+    goal = np.array([[200.0, 2.5, 10.0], target])
+    _, min_pair, _ = fly(avoid, pos, vel, goal, 12.0, np.zeros((0, 4)))
+    return float(min_pair)
+
+
 def test_pass_gate_off_keeps_the_searcher_outside() -> None:
     # The same 2.5 m pass with the gate off: the head-on braking rule holds it off beyond 3 m
     # (what hid targets from searchers), so the gate is what brings it within range.
@@ -138,12 +149,7 @@ def test_pass_gate_off_keeps_the_searcher_outside() -> None:
     avoid = Avoidance(CollisionWorld(np.zeros((0, 4)), radius),
                       AvoidanceParams(target_pass_miss_m=None), np.full(2, 18.0), radius,
                       DT_MISSION, cooperative=coop)  # fmt: skip
-    target = np.array([80.0, 0.0, 10.0])
-    pos = np.array([[0.0, 2.5, 10.0], target])
-    vel = np.array([[18.0, 0, 0], [0.0, 0, 0]])
-    goal = np.array([[200.0, 2.5, 10.0], target])
-    _, min_pair, _ = fly(avoid, pos, vel, goal, 12.0, np.zeros((0, 4)))
-    assert min_pair > 3.0
+    assert pass_at_2_5_m(avoid) > 3.0
 
 
 def test_a_vehicle_not_allowed_to_pass_is_braked_on_a_miss_course() -> None:
@@ -152,12 +158,7 @@ def test_a_vehicle_not_allowed_to_pass_is_braked_on_a_miss_course() -> None:
     coop = np.array([True, False])
     avoid = make(2, np.zeros((0, 4)), cooperative=coop)
     avoid.set_passing(np.array([False, True]))
-    target = np.array([80.0, 0.0, 10.0])
-    pos = np.array([[0.0, 2.5, 10.0], target])
-    vel = np.array([[18.0, 0, 0], [0.0, 0, 0]])
-    goal = np.array([[200.0, 2.5, 10.0], target])
-    _, min_pair, _ = fly(avoid, pos, vel, goal, 12.0, np.zeros((0, 4)))
-    assert min_pair > 3.0
+    assert pass_at_2_5_m(avoid) > 3.0
     with pytest.raises(ValueError, match="may_pass"):
         avoid.set_passing(np.ones(3, dtype=bool))
 
