@@ -53,7 +53,9 @@ vehicle's centre), rho0 = 1.2 m fixed, k_rep = 30, n = 2, unsaturated distance f
   deviation from the measured velocity that is tangential to an obstacle is capped at
   sqrt(1 - s^2)/s times its braking part, s = a_req/a_max the share of the acceleration the
   measured closing speed needs (a_req = w^2 / (2 (rho - w tau))); a tilt-limited autopilot
-  then spends its tilt on braking, not on turning. A last pure projection follows.
+  then spends its tilt on braking, not on turning. Pure projections follow (at most
+  ``final_passes``, until nothing moves), then one over the fixed obstacles alone: buildings,
+  ground and walls hold even where a pair constraint pushes the other way.
 - A vehicle is under avoidance (lead-time setpoint on the braked command) as soon as its
   goal-seeking command before the slew limit would break a braking bound: given its raw goal, an
   autopilot accelerates at full tilt while the slew-limited command, close to the measured
@@ -124,7 +126,10 @@ class AvoidanceParams:
     distance_factor_cap_m : float or None
         Saturation of the distance factor ("safe") [m].
     projection_passes : int
-        Cyclic projection passes over the braking constraints.
+        Cyclic projection passes over the braking constraints (with the side step).
+    final_passes : int
+        Most pure projection passes after them ("safe"), until none moves a command; a pass
+        over the fixed obstacles' rows alone comes last.
     lead_time_s : float or None
         Position setpoint lead along the command [s]; None: the mission period.
     repulsion_speed_fraction : float or None
@@ -186,6 +191,7 @@ class AvoidanceParams:
     response_time_s: float = 0.8
     distance_factor_cap_m: float | None = 5.0
     projection_passes: int = 6
+    final_passes: int = 10
     lead_time_s: float | None = None
     repulsion_speed_fraction: float | None = 0.5
     repulsion_attraction_ratio: float | None = 1.0
@@ -504,7 +510,7 @@ class Avoidance:
                 # braking share of the acceleration that the measured closing speed w needs:
                 # a_req = w^2 / (2 (rho - w tau)), share s = a_req / a_max, and the tangential
                 # deviation is at most sqrt(1 - s^2) / s times the braking (normal) deviation.
-                # One last pure projection then restores every constraint on the command.
+                # The pure projections below then restore the constraints on the command.
                 w_m = np.maximum(closing, 0.0)
                 room = clearance - w_m * self.tau_s
                 a_full = decel / prm.brake_fraction
@@ -514,7 +520,17 @@ class Avoidance:
                 share = np.clip(share * np.linalg.norm(toward[:, :2], axis=1), 0.0, 1.0)
                 ratio = np.sqrt(1.0 - share**2) / np.maximum(share, 1e-9)
                 _brake_pass(v_cmd, v, live, veh, toward, ratio)
-                _project_pass(v_cmd, live, veh, toward, bound, away, binding)
+            # Pure projections until none moves a command (at most final_passes), then one pass
+            # over the fixed obstacles alone (buildings, ground, walls: the rows whose "other"
+            # is the vehicle itself), so that they hold whatever a pair row did: a UAV between
+            # a building and a team mate (normals 150 deg apart) was left by the single last
+            # pass on the pair row, closing on the building at 0.96 m/s against 0.53 allowed,
+            # and touched it (seed 108 of the paper scenario, 0.13 m centre to surface).
+            for _ in range(prm.final_passes):
+                if not _project_pass(v_cmd, live, veh, toward, bound, away, binding):
+                    break
+            fixed = live[veh[live] == other[live]]
+            _project_pass(v_cmd, fixed, veh, toward, bound, away, binding)
             v_cmd = _clip_speed(v_cmd, self.max_speed_mps)
 
         active = np.zeros(n, dtype=bool)

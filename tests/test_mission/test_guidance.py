@@ -488,3 +488,29 @@ def test_building_margin_sets_the_stop_distance_from_a_wall() -> None:
         stops.append(float(min_bld[0]))
     assert stops[0] > 0.3 + 0.6
     assert stops[0] - stops[1] == pytest.approx(0.3, abs=0.05)
+
+
+def test_a_building_constraint_holds_against_a_team_mate_pushing_towards_it() -> None:
+    """The state of seed 108 of the paper scenario at 72 s (uav8 and uav4, building 4): uav8
+    climbs 1.4 m from the wall (centre to surface) with its goal beyond the building, uav4 is
+    13.6 m away on the other side flying at it, so the pair constraint pushes uav8 towards the
+    building (normals 150 deg apart). The command must not close on the building faster than
+    its braking bound allows; one last projection pass left it at 0.96 m/s against 0.53 m/s,
+    and uav8 touched the building."""
+    cyl = np.array([[50.0, 100.0, 30.0, 6.0]])
+    avoid = make(
+        2, cyl, bounds_enu_m=(np.array([-19.0, -19.0, 0.0]), np.array([219.0] * 2 + [99.0]))
+    )
+    pos = np.array([[45.2007, 105.6175, 31.9899], [37.5154, 114.7748, 38.5513]])
+    vel = np.array([[0.5938, -0.5536, 5.3960], [4.3346, -5.2926, -1.3516]])
+    goal = np.array([[151.0, 37.0, 31.25], [55.0, 109.0, 37.0833]])
+    v_des = np.array([[15.1016, -9.7944, -0.1056], [17.0378, -5.6272, -1.4305]])
+    avoid.last_active = np.array([True, True])
+    avoid._last_cmd = np.array([[0.6462, -0.6202, 5.1899], [5.7557, -4.6242, -1.3000]])
+    _, vel_sp = avoid(pos, vel, goal, v_des)
+    r = pos[0, :2] - cyl[0, :2]
+    toward = np.append(-r / np.linalg.norm(r), 0.0)
+    clearance = np.linalg.norm(r) - 6.0 - 0.3 - avoid.params.building_margin_m
+    allowed = float(allowed_closing_speed(clearance, avoid.decel_mps2, avoid.tau_s))
+    assert 0.4 < allowed < 0.7  # the case: close to the wall, little closing speed allowed
+    assert float(vel_sp[0] @ toward) <= allowed + 1e-3  # FCL distances: ~1e-5 relative
