@@ -46,6 +46,7 @@ from mission.search import (
     grid_cells,
     leg_points,
     leg_scores,
+    legs_done,
     nearest_arclength,
     path_arclength,
     path_point,
@@ -53,6 +54,7 @@ from mission.search import (
     random_waypoints,
     spread_along_path,
     staleness_value,
+    turn_commands,
 )
 from mission.targets import (
     TargetParams,
@@ -133,6 +135,17 @@ class MissionConfig:
         g tan 30 deg): a leg costs the time to swing the velocity onto it on top
         (``|v e - v_now| / a``, :func:`mission.search.leg_scores`), which favours legs ahead of
         the searcher; None: the fixed overhead only.
+    map_leg_ends_at_plane : bool
+        ``coverage``: a leg also ends when the searcher crosses the plane through its goal
+        normal to the leg (default True), not only within max(2 m, 0.15 v) of the goal: at full
+        speed a searcher passes a goal metres to the side and would fly back to it.
+    map_turn_angle_deg : float or None
+        ``coverage``: None (default): a searcher is commanded straight at its goal (and brakes
+        to turn). A number: one heading more than this away from its goal turns onto the leg
+        at speed, horizontally, commanded this far ahead of its velocity
+        (:func:`mission.search.turn_commands`, at ``map_turn_accel_mps2``). Measured on the
+        paper scenario: 17 % faster and 17 % lower target density where it flies (the turns
+        carry it out of the middle of the box), no gain over 11 seeds (900 s).
     lane_spacing_m : float or None
         ``lanes``: lane and layer spacing (default twice the detection radius).
     rake_spacing_m : float or None
@@ -239,6 +252,8 @@ class MissionConfig:
     map_spread_m: float = 15.0
     map_turn_s: float = 1.0
     map_turn_accel_mps2: float | None = MAX_ACCEL_MPS2
+    map_leg_ends_at_plane: bool = True
+    map_turn_angle_deg: float | None = None
     lane_spacing_m: float | None = None
     rake_spacing_m: float | None = None
     sweep_half_width_m: float = 1.5
@@ -417,6 +432,7 @@ class Mission:
         self._fresh: dict[int, dict[int, float]] = {}
         self._shared_s: dict[int, float] = {}
         self._leg: dict[int, FloatArray] = {}
+        self._leg_from: dict[int, FloatArray] = {}  # where each current leg started [m]
         self._peer_leg: dict[int, dict[int, tuple[FloatArray, FloatArray, float]]] = {}
         self._obst = (
             None
@@ -981,6 +997,7 @@ class Mission:
         mem = self._member.pop(i, None)
         self._mode[i] = "search"
         self._leg.pop(i, None)
+        self._leg_from.pop(i, None)
         if mem is not None:
             self._log(t_s, kind, uav=i, target=mem.target, leader=mem.leader)
 
@@ -992,6 +1009,7 @@ class Mission:
         self._known_leader[i].pop(lead.target, None)
         self._mode[i] = "search"
         self._leg.pop(i, None)
+        self._leg_from.pop(i, None)
         self._log(t_s, reason, uav=i, target=lead.target)
 
     def _on_silent(self, t_s: float, i: int, pos: FloatArray) -> None:
@@ -1190,13 +1208,24 @@ class Mission:
     ) -> tuple[FloatArray, FloatArray]:
         t_s = self._t_prev or 0.0
         goal = np.stack([self._leg.get(i, np.full(3, np.nan)) for i in ids])
-        near = np.linalg.norm(goal - p, axis=1) <= np.maximum(2.0, 0.15 * speed)
+        start = np.stack([self._leg_from.get(i, np.full(3, np.nan)) for i in ids])
+        # A leg also ends once the searcher crossed the plane through its goal normal to it: at
+        # 18 m/s it turns on a 57 m radius and passed goals 5-6 m to the side, then flew back
+        # to them from 20 m beyond (6-7 s below 8 m/s each time, seed 25).
+        near = legs_done(p, start, goal, np.maximum(2.0, 0.15 * speed),
+                         self.cfg.map_leg_ends_at_plane)  # fmt: skip
         for k in np.flatnonzero(near | np.isnan(goal[:, 0])):
             i = ids[k]
             self._leg[i] = goal[k] = self._plan_leg(t_s, i, p[k], float(speed[k]), v[k])
-        to = goal - p
-        dist = np.linalg.norm(to, axis=1, keepdims=True)
-        return goal, to / np.maximum(dist, 1e-9) * speed[:, None]
+            self._leg_from[i] = p[k].copy()
+        if self.cfg.map_turn_angle_deg is None or self.cfg.map_turn_accel_mps2 is None:
+            to = goal - p
+            dist = np.linalg.norm(to, axis=1, keepdims=True)
+            return goal, to / np.maximum(dist, 1e-9) * speed[:, None]
+        lo, hi = self._flight_box()
+        return turn_commands(p, v, goal, speed, self.cfg.map_turn_accel_mps2,
+                             np.deg2rad(self.cfg.map_turn_angle_deg),
+                             self.cfg.setpoint_lead_s, lo, hi)  # fmt: skip
 
     def _plan_leg(
         self, t_s: float, i: int, here: FloatArray, speed: float, vel: FloatArray

@@ -14,7 +14,10 @@ random-waypoint targets are, ``prod_axes (6 u (1 - u))^w``, times ``1 - exp(-age
 of the cells the straight leg passes, per second of flight at full speed (plus a turn
 overhead, which favours long legs), times a factor keeping the goal away from the other
 searchers' goals; cells on the legs the others announced count as swept. Goals are free cells
-only (clear of the buildings) and legs through a building are refused.
+only (clear of the buildings) and legs through a building are refused. A leg ends at its goal or
+when the searcher crosses the plane through the goal normal to the leg (:func:`legs_done`). As
+an option (``MissionConfig.map_turn_angle_deg``) a searcher heading away from its new leg turns
+onto it at speed (:func:`turn_commands`) instead of braking to turn on the spot.
 
 ``band``: each searcher flies to a waypoint drawn uniformly in the targets' flight box and draws
 the next one on arrival. The targets wander the same way, so searchers and targets share one
@@ -195,6 +198,125 @@ def turn_towards(current: FloatArray, desired: FloatArray, max_angle_rad: float)
     d = (b - a + np.pi) % (2.0 * np.pi) - np.pi
     a += float(np.clip(d, -max_angle_rad, max_angle_rad))
     return np.array([np.cos(a), np.sin(a), 0.0])
+
+
+def legs_done(
+    pos_enu: FloatArray,
+    start_enu: FloatArray,
+    goal_enu: FloatArray,
+    catch_m: FloatArray,
+    at_plane: bool = True,
+) -> np.ndarray:
+    """Whether each searcher has finished its straight leg ``start -> goal``.
+
+    Done within ``catch_m`` of the goal or, with ``at_plane``, once past the plane through the
+    goal normal to the leg: ``(goal - pos) . (goal - start) <= 0``. A leg with no start (NaN)
+    ends only within ``catch_m``.
+
+    Parameters
+    ----------
+    pos_enu, start_enu, goal_enu : ndarray, shape (m, 3)
+        Positions, leg starts and goals (ENU) [m].
+    catch_m : ndarray, shape (m,)
+        Arrival radii [m].
+    at_plane : bool
+        Also end legs at the goal plane.
+
+    Returns
+    -------
+    ndarray of bool, shape (m,)
+    """
+    p = check_shape("pos_enu", pos_enu, (None, 3))
+    a = check_shape("start_enu", start_enu, (p.shape[0], 3))
+    g = check_shape("goal_enu", goal_enu, (p.shape[0], 3))
+    done = np.linalg.norm(g - p, axis=1) <= np.asarray(catch_m, dtype=np.float64)
+    if at_plane:
+        with np.errstate(invalid="ignore"):
+            done |= np.einsum("ij,ij->i", g - p, g - a) <= 0.0
+    return np.asarray(done)
+
+
+def turn_commands(
+    pos_enu: FloatArray,
+    vel_enu: FloatArray,
+    goal_enu: FloatArray,
+    speed_mps: FloatArray,
+    accel_mps2: float,
+    max_angle_rad: float,
+    lead_s: float,
+    box_min_enu_m: FloatArray,
+    box_max_enu_m: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
+    """Setpoints that turn a searcher onto its leg at speed, inside the search box.
+
+    A searcher whose horizontal velocity ``v_h`` points more than ``max_angle_rad`` away from
+    the horizontal direction to its goal turns in the horizontal plane: it is commanded along
+    ``cos(a) v_hat + sin(a) n`` (``a = max_angle_rad``, ``n`` the horizontal normal to ``v_h``
+    on the goal's side) at the speed ``sqrt(accel r)`` of the largest turn circle, radius
+    ``r = f speed^2 / accel`` with ``f`` in 1, 0.75, 0.55, 0.4, 0.3, that lies inside the box
+    (horizontally) and leaves the goal outside it (inside, the searcher could only orbit it);
+    the vertical command is ``speed_mps`` times the vertical part of the unit vector to the
+    goal, and the position setpoint is ``lead_s`` along the command. Turns stay horizontal
+    because the targets' altitude band is thin (36 m in the paper scenario, against a 57 m
+    radius at 18 m/s): turning in the plane of the velocity and the goal took searchers out of
+    it 10-20 % of the time. The others get the goal and ``speed_mps`` towards it: searchers
+    within the angle of their leg, slower than 1 m/s horizontally, or with no circle that fits.
+
+    Parameters
+    ----------
+    pos_enu, vel_enu, goal_enu : ndarray, shape (m, 3)
+        Positions [m], velocities [m/s] and goals [m] (ENU).
+    speed_mps : ndarray, shape (m,)
+        Search speeds [m/s].
+    accel_mps2 : float
+        Sideways acceleration of the turn [m/s^2].
+    max_angle_rad : float
+        Angle the command leads the velocity by in a turn [rad].
+    lead_s : float
+        Position setpoint lead along the command in a turn [s].
+    box_min_enu_m, box_max_enu_m : ndarray, shape (3,)
+        The search box (ENU) [m]; turn circles stay inside it horizontally.
+
+    Returns
+    -------
+    setpoint : ndarray, shape (m, 3)
+        Position setpoints [m].
+    velocity : ndarray, shape (m, 3)
+        Velocity feed-forward [m/s].
+    """
+    p = check_shape("pos_enu", pos_enu, (None, 3))
+    m = p.shape[0]
+    v = check_shape("vel_enu", vel_enu, (m, 3))
+    g = check_shape("goal_enu", goal_enu, (m, 3))
+    lo = check_shape("box_min_enu_m", box_min_enu_m, (3,))[:2]
+    hi = check_shape("box_max_enu_m", box_max_enu_m, (3,))[:2]
+    spd = np.asarray(speed_mps, dtype=np.float64).reshape(-1)
+    to = g - p
+    e = to / np.maximum(np.linalg.norm(to, axis=1), 1e-9)[:, None]
+    setpoint, velocity = g.copy(), e * spd[:, None]
+    sh = np.linalg.norm(v[:, :2], axis=1)
+    vh = v[:, :2] / np.maximum(sh, 1e-9)[:, None]
+    dh = np.linalg.norm(to[:, :2], axis=1)
+    eh = to[:, :2] / np.maximum(dh, 1e-9)[:, None]
+    cos_off = np.einsum("ij,ij->i", eh, vh)
+    side = np.where(vh[:, 0] * eh[:, 1] - vh[:, 1] * eh[:, 0] < 0.0, -1.0, 1.0)  # + : left
+    n = side[:, None] * np.stack([-vh[:, 1], vh[:, 0]], axis=1)
+    want = (sh > 1.0) & (dh > 1e-9) & (cos_off < np.cos(max_angle_rad))
+    r_full = spd**2 / max(float(accel_mps2), 1e-9)
+    radius = np.full(m, np.nan)
+    for f in (1.0, 0.75, 0.55, 0.4, 0.3):
+        r = f * r_full
+        c = p[:, :2] + r[:, None] * n
+        fits = np.all((c - r[:, None] >= lo) & (c + r[:, None] <= hi), axis=1)
+        ok = want & np.isnan(radius) & fits & (np.linalg.norm(g[:, :2] - c, axis=1) > r)
+        radius[ok] = r[ok]
+    turn = ~np.isnan(radius)
+    s_cmd = np.minimum(np.sqrt(float(accel_mps2) * np.where(turn, radius, 0.0)), spd)
+    d = np.cos(max_angle_rad) * vh + np.sin(max_angle_rad) * n
+    velocity[turn, :2] = d[turn] * s_cmd[turn, None]
+    velocity[turn, 2] = e[turn, 2] * spd[turn]
+    setpoint[turn] = p[turn] + velocity[turn] * float(lead_s)
+    return setpoint, velocity
 
 
 def random_waypoints(

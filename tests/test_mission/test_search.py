@@ -9,6 +9,7 @@ from mission.search import (
     grid_cells,
     leg_points,
     leg_scores,
+    legs_done,
     nearest_arclength,
     outside_cylinders,
     path_arclength,
@@ -17,6 +18,7 @@ from mission.search import (
     random_waypoints,
     spread_along_path,
     staleness_value,
+    turn_commands,
 )
 from mission.targets import flee_velocity
 
@@ -178,3 +180,104 @@ def test_random_waypoints_avoid_buildings():
     wp = random_waypoints(300, box_lo, box_hi, np.random.default_rng(2), TOWER, 1.0)
     assert np.all(outside_cylinders(wp, TOWER, 1.0))
     assert np.all(wp >= box_lo) and np.all(wp <= box_hi)
+
+
+def test_a_leg_ends_at_its_goal_plane_not_only_on_the_goal():
+    """Leg (0,0,10) -> (100,0,10): a searcher 6 m to the side of the goal, 1 m short of it,
+    goes on; 0.5 m past the plane it is done (without the plane test it would fly back)."""
+    start, goal = np.array([[0.0, 0.0, 10.0]] * 3), np.array([[100.0, 0.0, 10.0]] * 3)
+    pos = np.array([[99.0, 6.0, 10.0], [100.5, 6.0, 10.0], [50.0, 0.0, 10.0]])
+    catch = np.full(3, 2.7)
+    assert legs_done(pos, start, goal, catch).tolist() == [False, True, False]
+    assert legs_done(pos, start, goal, catch, at_plane=False).tolist() == [False] * 3
+    assert legs_done(goal + np.array([1.0, 1.0, 0.0]), start, goal, catch).all()  # in the radius
+    nan_start = np.full((3, 3), np.nan)
+    assert legs_done(pos, nan_start, goal, catch).tolist() == [False] * 3
+
+
+BIG_LO, BIG_HI = np.array([-300.0, -300.0, 0.0]), np.array([300.0, 300.0, 40.0])
+
+
+def test_turn_commands_keep_speed_turn_towards_the_goal_and_fall_back_to_the_goal():
+    """Flying east at 18 m/s (turn radius 18^2 / 5.66 = 57 m) in a large box: a goal behind and
+    to the north (left) gets a command 35 deg left of the velocity, at 18 m/s, set 0.05 s along
+    it; one behind to the south the mirror image; a goal ahead, a goal inside the left turn
+    circle (centre (0, 57)) and a searcher at 0.5 m/s get the goal itself; a goal dead astern
+    and 20 m below turns in the horizontal plane, descending at 18 m/s times the vertical part
+    of the direction to the goal."""
+    a = 9.81 * np.tan(np.deg2rad(30.0))
+    east = np.array([18.0, 0.0, 0.0])
+    pos = np.tile([0.0, 0.0, 20.0], (6, 1))
+    vel = np.array([east, east, east, [0.5, 0.0, 0.0], east, east])
+    goal = np.array([[-100.0, 80.0, 20.0], [100.0, 5.0, 20.0], [0.0, 30.0, 20.0],
+                     [-100.0, 80.0, 20.0], [-200.0, 0.0, 0.0], [-100.0, -80.0, 20.0]])  # fmt: skip
+    sp, v = turn_commands(pos, vel, goal, np.full(6, 18.0), a, np.deg2rad(35.0), 0.05,
+                          BIG_LO, BIG_HI)  # fmt: skip
+    c, s_ = np.cos(np.deg2rad(35.0)), np.sin(np.deg2rad(35.0))
+    assert v[0] == pytest.approx([18.0 * c, 18.0 * s_, 0.0])
+    assert v[5] == pytest.approx([18.0 * c, -18.0 * s_, 0.0])
+    assert sp[0] == pytest.approx(pos[0] + v[0] * 0.05)
+    for k in (1, 2, 3):
+        to = goal[k] - pos[k]
+        assert sp[k] == pytest.approx(goal[k])
+        assert v[k] == pytest.approx(18.0 * to / np.linalg.norm(to))
+    down = -20.0 / np.hypot(200.0, 20.0)
+    assert v[4] == pytest.approx([18.0 * c, 18.0 * s_, 18.0 * down])
+
+
+def test_turn_commands_tighten_the_turn_to_stay_in_the_box():
+    """Flying east at 18 m/s 75 m south of the box's north face, goal behind to the north: the
+    57 m circle (114 m across) would leave the box, so the turn is tightened to the largest
+    listed radius that fits (0.55 x 57 = 31.5 m, commanded at sqrt(a r) = 13.3 m/s); with the
+    face 15 m away no circle fits (the smallest, 0.3 x 57, is 34 m across) and the searcher is
+    commanded at its goal."""
+    a = 9.81 * np.tan(np.deg2rad(30.0))
+    lo, hi = np.array([-300.0, -300.0, 0.0]), np.array([300.0, 75.0, 40.0])
+    pos = np.array([[0.0, 0.0, 20.0], [0.0, 60.0, 20.0]])
+    vel = np.array([[18.0, 0.0, 0.0], [18.0, 0.0, 0.0]])
+    goal = np.array([[-100.0, 70.0, 20.0], [-100.0, 70.0, 20.0]])
+    sp, v = turn_commands(pos, vel, goal, np.full(2, 18.0), a, np.deg2rad(35.0), 0.05, lo, hi)
+    r = 0.55 * 18.0**2 / a
+    assert 2.0 * r <= 75.0 < 2.0 * 0.75 * 18.0**2 / a
+    assert np.linalg.norm(v[0]) == pytest.approx(np.sqrt(a * r))
+    assert v[0, 1] > 0.0 and v[0, 2] == pytest.approx(0.0)
+    assert sp[1] == pytest.approx(goal[1])
+
+
+def _fly_to(goal: np.ndarray, use_turns: bool) -> tuple[float, float, float]:
+    """A point mass at 18 m/s east, velocity loop of gain 2 /s, acceleration limit 5.66 m/s^2,
+    commanded towards ``goal`` until within 3 m: (time [s], lowest speed [m/s], path [m])."""
+    a_max, dt = 9.81 * np.tan(np.deg2rad(30.0)), 0.01
+    p, v = np.zeros((1, 3)), np.array([[18.0, 0.0, 0.0]])
+    g = goal[None, :]
+    t, v_min, path = 0.0, 18.0, 0.0
+    while np.linalg.norm(g - p) > 3.0 and t < 60.0:
+        if use_turns:
+            _, vc = turn_commands(p, v, g, np.array([18.0]), a_max, np.deg2rad(35.0), 0.05,
+                                  BIG_LO, BIG_HI)  # fmt: skip
+        else:
+            vc = (g - p) / np.linalg.norm(g - p) * 18.0
+        acc = 2.0 * (vc - v)
+        n = np.linalg.norm(acc)
+        if n > a_max:
+            acc *= a_max / n
+        v = v + acc * dt
+        p = p + v * dt
+        t += dt
+        v_min = min(v_min, float(np.linalg.norm(v)))
+        path += float(np.linalg.norm(v)) * dt
+    return t, v_min, path
+
+
+def test_a_searcher_turning_at_speed_reaches_a_goal_behind_it_without_braking():
+    """Goal 150 m behind and 120 m to the side: straight at the goal the point mass brakes to
+    under 6 m/s to turn; with the turn commands it stays above 12 m/s and sweeps a longer path
+    per second (what the search is for), arriving at most 10 % later (measured 17.3 against
+    16.1 s: the arc is longer than braking and turning on the spot)."""
+    goal = np.array([-150.0, 120.0, 0.0])
+    t_direct, vmin_direct, path_direct = _fly_to(goal, use_turns=False)
+    t_turn, vmin_turn, path_turn = _fly_to(goal, use_turns=True)
+    assert vmin_direct < 6.0
+    assert vmin_turn > 12.0
+    assert path_turn / t_turn > 1.1 * path_direct / t_direct
+    assert t_turn <= 1.1 * t_direct
