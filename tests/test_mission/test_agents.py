@@ -515,3 +515,46 @@ def test_the_estimate_flies_on_with_the_target_for_its_horizon_inside_the_flight
     m._store(0, 1, low, np.zeros(3), 60.0)
     p, _ = m._estimate(0, 1, 61.0)
     assert np.allclose(p, low)
+
+
+def _sweep_with_inertia(at_plane, seed=0, t_end=60.0):
+    """Four coverage searchers as point masses whose acceleration is limited to g tan 30 deg
+    (velocity loop gain 2/s towards the commanded velocity plus the position error): they pass
+    goals aside as the FMU vehicles do. Returns the mean speed [m/s] and the largest distance
+    [m] a searcher flew beyond its goal's plane while still holding that goal."""
+    a_max = 9.81 * np.tan(np.deg2rad(30.0))
+    cfg, x = make(CLUSTER, [], obstacles_m=TOWERS, target_margin_m=2.0,
+                  map_leg_ends_at_plane=at_plane)  # fmt: skip
+    m = Mission(cfg, np.random.default_rng(seed))
+    t, speeds, beyond = 0.0, [], 0.0
+    while t < t_end:
+        sp = m.tick(t, x)
+        for i in range(4):
+            goal, start = m._leg.get(i), m._leg_from.get(i)
+            if goal is not None and start is not None:
+                leg = goal - start
+                past = float((x[i, 0:3] - goal) @ leg / max(np.linalg.norm(leg), 1e-9))
+                beyond = max(beyond, past)
+        v_cmd = sp.vel_enu + 1.0 * (sp.pos_enu - x[:, 0:3])
+        acc = 2.0 * (v_cmd - x[:, 3:6])
+        norm = np.linalg.norm(acc, axis=1, keepdims=True)
+        acc *= np.minimum(1.0, a_max / np.maximum(norm, 1e-12))
+        x[:, 3:6] += acc * cfg.dt_s
+        speed = np.linalg.norm(x[:, 3:6], axis=1, keepdims=True)
+        x[:, 3:6] *= np.minimum(1.0, 18.0 / np.maximum(speed, 1e-12))
+        x[:, 0:3] += x[:, 3:6] * cfg.dt_s
+        speeds.append(np.linalg.norm(x[:, 3:6], axis=1).mean())
+        t += cfg.dt_s
+    return float(np.mean(speeds)), beyond
+
+
+def test_a_coverage_leg_ends_where_the_searcher_crosses_its_goal_plane():
+    """With inertia the searchers pass goals aside; with the plane rule a searcher past its
+    goal's plane has a new goal by the end of that tick (measured at the state it was planned
+    on), and they fly faster on average than when they turn back to the goals they passed
+    (measured 15.8 against 13.6 m/s; without the rule one was 30 m past its goal's plane)."""
+    v_plane, beyond_plane = _sweep_with_inertia(True)
+    v_back, beyond_back = _sweep_with_inertia(False)
+    assert beyond_plane <= 1e-6
+    assert beyond_back > 5.0
+    assert v_plane > 1.1 * v_back
