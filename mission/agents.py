@@ -178,6 +178,17 @@ class MissionConfig:
         10-60 m off it, and lost it (seed 28 of the paper scenario). With 2.5 m/s^2 the capture
         of a wandering target by a complete team is unchanged (seeds 0-3: 12-15 s, linear law
         12-16 s) and 3 of the 4 paper-scenario seeds that still failed (37, 43, 47) succeed.
+    link_latency_s : float
+        One-way delay of the vehicle links [s] (default 0; the runner passes the scenario's
+        ``[link] latency_s``).
+    approach_gain_latency : float
+        Over a delayed link the approach gain is at most this divided by ``link_latency_s``:
+        ``K = min(approach_gain_per_s, approach_gain_latency / latency)``. Default 0.04, so
+        K = 0.4/s at 100 ms. Four UAVs about a fleeing target, 100 ms each way, seeds 0-3:
+        K = 0.7/s captured in none in 90 s (one member and the target rang 2-5.5 m apart,
+        period about 4 s, through the four link delays of member -> target -> member); K =
+        0.4/s captured all four (12.5-38 s). Without delay K = 0.4 and 0.7 capture alike
+        (11.5-16.3 s and 12.1-15.5 s); at 50 ms K stays 0.7 (captured).
         Near its slot the position setpoint is the slot itself, so the autopilot's position
         loop adds its own gain to K: with K = 1.5/s the members rang about slots next to a
         fleeing target (four UAVs about a wandering target, seeds 0-3: captured 27-53 s after
@@ -271,6 +282,8 @@ class MissionConfig:
     herd_alpha_max: float = 0.35
     herd_saturation_m: float = 3.0
     approach_gain_per_s: float = 0.7
+    link_latency_s: float = 0.0
+    approach_gain_latency: float = 0.04
     approach_decel_mps2: float | None = 2.5
     setpoint_radius_m: float = 2.0
     setpoint_lead_s: float = 0.05
@@ -329,6 +342,7 @@ class _Lead:
     bids: dict[int, tuple[float, float]] = field(default_factory=dict)  # uav -> (cost, t)
     offers: dict[int, tuple[float, int]] = field(default_factory=dict)  # uav -> (t sent, tries)
     ok_since: dict[int, float | None] = field(default_factory=dict)
+    heard_s: dict[int, float] = field(default_factory=dict)  # uav -> last message from it [s]
     first_info_s: float = 0.0
     last_info_s: float = -np.inf
     last_roster_s: float = -np.inf
@@ -711,6 +725,9 @@ class Mission:
             return
         j = int(msg["target"])
         src = int(msg["src"])
+        heard = self._lead.get(i)
+        if heard is not None and heard.target == j and src in heard.members:
+            heard.heard_s[src] = t_s  # any message of a member shows it is still in the team
         if kind in ("info", "track"):
             self._store(i, j, msg["pos"], msg["vel"], float(msg["t_obs"]))
         if kind == "info":
@@ -797,6 +814,7 @@ class Mission:
         lead.bids.pop(uav, None)
         lead.members[uav] = -1
         lead.costs[uav] = cost
+        lead.heard_s[uav] = t_s
         self._assign(t_s, leader, pos)
         self._log(t_s, "assigned", uav=uav, target=j, leader=leader, cost=cost,
                   slot=lead.members[uav])  # fmt: skip
@@ -911,6 +929,13 @@ class Mission:
         if est_rec is None or t_s - est_rec[2] > cfg.lost_track_s:
             self._disband(t_s, i, reason="lost_target")
             return
+        # A member not heard from for member_timeout_s has left (it timed out on lost rosters,
+        # which at 20 % radio loss happened once in 600 s of the paper scenario, and the
+        # formation held its target with three for the rest of the run): drop it and recruit.
+        for u in [u for u in lead.members if u != i]:
+            if t_s - lead.heard_s.get(u, t_s) > cfg.member_timeout_s:
+                self._drop_member(t_s, i, u, pos)
+                self._send(t_s, i, u, type="release", target=j)
         if len(lead.members) < cfg.team_size and t_s - lead.last_info_s >= cfg.rebroadcast_s:
             self._send_info(t_s, i)
             lead.last_info_s = t_s
@@ -1046,6 +1071,7 @@ class Mission:
         slot = lead.members.pop(u)
         lead.costs.pop(u, None)
         lead.ok_since.pop(u, None)
+        lead.heard_s.pop(u, None)
         self._log(t_s, "lost_member", uav=u, target=lead.target, leader=leader, slot=slot)
         self._demote(t_s, lead)
         lead.roster_dirty = True
@@ -1093,7 +1119,7 @@ class Mission:
             sp, sv = self._search_setpoints(searching, dt, pos, vel)
             for k, i in enumerate(searching):
                 goals[i] = (sp[k], sv[k])
-        k_p = cfg.approach_gain_per_s
+        k_p = self.approach_gain()
         a_app = cfg.approach_decel_mps2
         for i, (goal, goal_v) in goals.items():
             err = goal - pos[i]
@@ -1131,6 +1157,14 @@ class Mission:
         far = ids[gap > self.cfg.setpoint_radius_m]
         out[far] = pos[far] + vel_sp[far] * self.cfg.setpoint_lead_s
         return out
+
+    def approach_gain(self) -> float:
+        """The approach gain K [1/s]: ``approach_gain_per_s``, lowered over a delayed link to
+        ``approach_gain_latency / link_latency_s``."""
+        cfg = self.cfg
+        if cfg.link_latency_s <= 0.0:
+            return float(cfg.approach_gain_per_s)
+        return float(min(cfg.approach_gain_per_s, cfg.approach_gain_latency / cfg.link_latency_s))
 
     def _reacquire_goal(
         self, t_s: float, i: int, j: int, here: FloatArray, slot: FloatArray

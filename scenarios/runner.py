@@ -155,6 +155,7 @@ def _mission_and_metrics(
         detection_radius_m=m.detection_radius_m,
         comm_range_m=m.comm_range_m,
         radio_latency_s=m.radio_latency_s,
+        link_latency_s=scn.link.latency_s,
         radio_loss=m.radio_loss,
         k1=m.k1,
         k2=m.k2,

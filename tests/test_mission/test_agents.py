@@ -558,3 +558,32 @@ def test_a_coverage_leg_ends_where_the_searcher_crosses_its_goal_plane():
     assert beyond_plane <= 1e-6
     assert beyond_back > 5.0
     assert v_plane > 1.1 * v_back
+
+
+@pytest.mark.parametrize(("latency", "gain"), [(0.0, 0.7), (0.05, 0.7), (0.1, 0.4), (0.2, 0.2)])
+def test_the_approach_gain_is_lowered_over_a_delayed_link(latency, gain):
+    """K = min(0.7, 0.04 / latency): unchanged without delay and at 50 ms, 0.4/s at 100 ms."""
+    cfg, _ = make([(100.0, 100.0, 20.0)], [], link_latency_s=latency)
+    m = Mission(cfg, np.random.default_rng(0))
+    assert m.approach_gain() == pytest.approx(gain)
+
+
+def test_a_member_that_left_on_lost_rosters_is_dropped_and_replaced():
+    """A member that stops hearing its leader's rosters times out and goes back to searching
+    (here forced at 8 s, as five lost rosters in a row do at 20 % radio loss); its leader,
+    no longer hearing it, drops it after member_timeout_s and recruits again. Before, the
+    leader kept the member on its roster and held the target with three UAVs for good."""
+    target = (100.0, 100.0, 20.0)
+    searchers = [(101.0, 100.0, 20.0), (110.0, 100.0, 20.0), (100.0, 110.0, 20.0),
+                 (90.0, 100.0, 20.0), (100.0, 100.0, 60.0)]  # fmt: skip
+    cfg, x = make(searchers, [target], k2=0.0)
+    m = Mission(cfg, np.random.default_rng(0))
+    events, t = run(m, cfg, x, 8.0)
+    assert first(events, "team_complete") is not None
+    gone = next(u for u in (1, 2, 3) if u in m.teams()[0].members)
+    m._to_search(t, gone, "released")
+    events, _ = run(m, cfg, x, 8.0 + cfg.member_timeout_s + 6.0, t0=t)
+    lost = first(events, "lost_member", uav=gone)
+    assert lost is not None and lost["t_s"] >= t + cfg.member_timeout_s - 0.1
+    team = m.teams()[0]
+    assert len(team.members) == 4, team.members

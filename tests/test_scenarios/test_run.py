@@ -85,6 +85,19 @@ def test_capture_over_a_delayed_link_needs_the_telemetry_lead(
         assert t["captured_s"] is None, t
 
 
+def test_capture_of_a_fleeing_target_over_a_100_ms_link(tmp_path: Path) -> None:
+    """100 ms each way: the loop member -> target -> member holds four link delays, and with
+    the approach gain of 0.7/s one member and the target rang 2-5.5 m apart (no capture in
+    90 s at seeds 0-3). Over the delayed link the gain is lowered to 0.04 / 0.1 s = 0.4/s
+    (``MissionConfig.approach_gain_latency``): captured at 12.5 s at this seed."""
+    scn = load(DATA / "encircle-wanderer.toml",
+               overrides=["link.latency_s=0.1", "timing.duration_s=45"])  # fmt: skip
+    summary = run(scn, out_dir=tmp_path)
+    assert summary["collisions"] == 0
+    (t,) = summary["targets"]
+    assert t["captured_s"] is not None and t["captured_s"] < 30.0, t
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("flavour", ["px4", "ardupilot"])
 def test_small_scenario_captured_and_herded_with_each_autopilot_flavour(
