@@ -179,8 +179,9 @@ class MissionConfig:
         of a wandering target by a complete team is unchanged (seeds 0-3: 12-15 s, linear law
         12-16 s) and 3 of the 4 paper-scenario seeds that still failed (37, 43, 47) succeed.
     link_latency_s : float
-        One-way delay of the vehicle links [s] (default 0; the runner passes the scenario's
-        ``[link] latency_s``).
+        One-way delay of the vehicle links [s] (default 0; the runner passes half the
+        scenario's ``[link]`` telemetry lead: ``latency_s`` by default, or half the measured
+        delay both ways that a ``fly`` scenario sets).
     approach_gain_latency : float
         Over a delayed link the approach gain is at most this divided by ``link_latency_s``:
         ``K = min(approach_gain_per_s, approach_gain_latency / latency)``. Default 0.04, so

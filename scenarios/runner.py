@@ -155,7 +155,8 @@ def _mission_and_metrics(
         detection_radius_m=m.detection_radius_m,
         comm_range_m=m.comm_range_m,
         radio_latency_s=m.radio_latency_s,
-        link_latency_s=scn.link.latency_s,
+        # One way: half the delay both ways the scenario declares (its telemetry lead).
+        link_latency_s=0.5 * scn.link.lead_s(),
         radio_loss=m.radio_loss,
         k1=m.k1,
         k2=m.k2,
