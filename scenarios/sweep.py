@@ -17,8 +17,8 @@ The sweep folder holds
 
 A run is finished once its row is recorded; a failed run (an exception, or a summary carrying an
 ``error``) is a finished run with ``status = "error"``. Times are simulated seconds from the start
-of the mission; distances are metres (centre to centre minus body radii, as in
-``mission.metrics``).
+of the mission; distances are metres, as in ``mission.metrics``: centre to centre between
+vehicles, vehicle centre to building surface.
 """
 
 from __future__ import annotations
