@@ -178,6 +178,10 @@ class MissionConfig:
         10-60 m off it, and lost it (seed 28 of the paper scenario). With 2.5 m/s^2 the capture
         of a wandering target by a complete team is unchanged (seeds 0-3: 12-15 s, linear law
         12-16 s) and 3 of the 4 paper-scenario seeds that still failed (37, 43, 47) succeed.
+        Near its slot the position setpoint is the slot itself, so the autopilot's position
+        loop adds its own gain to K: with K = 1.5/s the members rang about slots next to a
+        fleeing target (four UAVs about a wandering target, seeds 0-3: captured 27-53 s after
+        the team was complete); with 0.7/s, 12-16 s (0.3/s: 10-19 s).
     link_latency_s : float
         One-way delay of the vehicle links [s] (default 0; the runner passes half the
         scenario's ``[link]`` telemetry lead: ``latency_s`` by default, or half the measured
@@ -190,10 +194,6 @@ class MissionConfig:
         period about 4 s, through the four link delays of member -> target -> member); K =
         0.4/s captured all four (12.5-38 s). Without delay K = 0.4 and 0.7 capture alike
         (11.5-16.3 s and 12.1-15.5 s); at 50 ms K stays 0.7 (captured).
-        Near its slot the position setpoint is the slot itself, so the autopilot's position
-        loop adds its own gain to K: with K = 1.5/s the members rang about slots next to a
-        fleeing target (four UAVs about a wandering target, seeds 0-3: captured 27-53 s after
-        the team was complete); with 0.7/s, 12-16 s (0.3/s: 10-19 s).
     setpoint_radius_m, setpoint_lead_s : float
         A team member (leader included) farther than the radius [m] from its position setpoint
         is sent ``pos + vel_sp * lead`` [s] instead: it tracks the velocity command (searchers
