@@ -54,6 +54,7 @@ from mission.search import (
     random_waypoints,
     spread_along_path,
     staleness_value,
+    toward_goal,
     turn_commands,
 )
 from mission.targets import (
@@ -1234,9 +1235,7 @@ class Mission:
                 1, lo, hi, self._rng, self._obst, self._clear
             )[0]
         goal = np.stack([self._waypoint[i] for i in ids])
-        to = goal - p
-        dist = np.linalg.norm(to, axis=1, keepdims=True)
-        return goal, to / np.maximum(dist, 1e-9) * speed[:, None]
+        return goal, toward_goal(p, goal, speed)
 
     def _coverage_setpoints(
         self, ids: list[int], p: FloatArray, v: FloatArray, speed: FloatArray
@@ -1254,9 +1253,7 @@ class Mission:
             self._leg[i] = goal[k] = self._plan_leg(t_s, i, p[k], float(speed[k]), v[k])
             self._leg_from[i] = p[k].copy()
         if self.cfg.map_turn_angle_deg is None or self.cfg.map_turn_accel_mps2 is None:
-            to = goal - p
-            dist = np.linalg.norm(to, axis=1, keepdims=True)
-            return goal, to / np.maximum(dist, 1e-9) * speed[:, None]
+            return goal, toward_goal(p, goal, speed)
         lo, hi = self._flight_box()
         return turn_commands(p, v, goal, speed, self.cfg.map_turn_accel_mps2,
                              np.deg2rad(self.cfg.map_turn_angle_deg),

@@ -200,6 +200,14 @@ def turn_towards(current: FloatArray, desired: FloatArray, max_angle_rad: float)
     return np.array([np.cos(a), np.sin(a), 0.0])
 
 
+def toward_goal(pos_enu: FloatArray, goal_enu: FloatArray, speed_mps: FloatArray) -> FloatArray:
+    """Velocity at ``speed_mps`` (m,) [m/s] straight from ``pos_enu`` to ``goal_enu`` (m, 3)
+    [m], shape (m, 3) [m/s]; zero on the goal."""
+    to = np.asarray(goal_enu, dtype=np.float64) - np.asarray(pos_enu, dtype=np.float64)
+    dist = np.linalg.norm(to, axis=1, keepdims=True)
+    return np.asarray(to / np.maximum(dist, 1e-9) * np.asarray(speed_mps)[:, None])
+
+
 def legs_done(
     pos_enu: FloatArray,
     start_enu: FloatArray,
@@ -293,7 +301,7 @@ def turn_commands(
     spd = np.asarray(speed_mps, dtype=np.float64).reshape(-1)
     to = g - p
     e = to / np.maximum(np.linalg.norm(to, axis=1), 1e-9)[:, None]
-    setpoint, velocity = g.copy(), e * spd[:, None]
+    setpoint, velocity = g.copy(), toward_goal(p, g, spd)
     sh = np.linalg.norm(v[:, :2], axis=1)
     vh = v[:, :2] / np.maximum(sh, 1e-9)[:, None]
     dh = np.linalg.norm(to[:, :2], axis=1)
