@@ -156,6 +156,18 @@ class AvoidanceParams:
         turn, not to brake) is capped so that the braking the measured closing speed needs keeps
         its share of the acceleration. A vehicle that cannot stop in time any more gets a command
         that differs from its velocity only along the normal: all of its tilt goes into braking.
+    brake_free_deviation_mps : float or None
+        Braking before turning caps only what saturates the autopilot ("safe") [m/s]: a
+        deviation of the command from the measured velocity of at most this size is followed
+        without saturating the tilt, so the braking part is delivered whatever the tangential
+        part; the tangential part may always fill the deviation up to this size. 1.5 m/s: the
+        tilt's sine is 1/3 s/m of velocity error at the origin of the fuzzy surface (and of the
+        PD baseline) and saturates at sin 30 deg = 0.5. Without it a row with a slight braking
+        deviation cut the turn to nothing: the command stayed within tenths of a m/s of the
+        measured velocity tick after tick, and a finder coming back to its target at 8 m/s
+        with team mates converging on the same target flew 13 m past its slot and never came
+        within the 6 m track radius again (seed 35 of the paper scenario lost its target).
+        None: cap every deviation.
     target_standoff_m : float or None
         Centre distance at which the clearance between a cooperating vehicle (a searcher) and a
         non-cooperating one (a target) is 0 ("safe") [m]; such a pair's braking constraint and
@@ -199,6 +211,7 @@ class AvoidanceParams:
     sidestep_gain: float = 0.5
     ground_z_m: float | None = 0.0
     brake_priority: bool = True
+    brake_free_deviation_mps: float | None = 1.5
     target_standoff_m: float | None = 1.5
     target_pass_miss_m: float | None = 2.0
     target_rho0_m: float | None = None
@@ -519,7 +532,7 @@ class Avoidance:
                 # ground, the ceiling, a vehicle straight above or below leave the tilt free).
                 share = np.clip(share * np.linalg.norm(toward[:, :2], axis=1), 0.0, 1.0)
                 ratio = np.sqrt(1.0 - share**2) / np.maximum(share, 1e-9)
-                _brake_pass(v_cmd, v, live, veh, toward, ratio)
+                _brake_pass(v_cmd, v, live, veh, toward, ratio, prm.brake_free_deviation_mps)
             # Pure projections until none moves a command (at most final_passes), then one pass
             # over the fixed obstacles alone (buildings, ground, walls: the rows whose "other"
             # is the vehicle itself), so that they hold whatever a pair row did: a UAV between
@@ -719,13 +732,16 @@ def _brake_pass(
     veh: np.ndarray,
     toward: FloatArray,
     ratio: FloatArray,
+    free_mps: float | None = None,
 ) -> None:
     """Braking before turning, in place on ``v_cmd`` (rows as in :func:`_project_pass`).
 
     Per vehicle and row in order: with ``dev = v_cmd - v`` and its normal part
     ``dn = toward . dev``, a braking deviation (``dn < 0``) caps the tangential part of ``dev``
-    at ``-dn x ratio``. Rows that leave the command as it is are skipped; the vehicles advance
-    together from one capped row to the next.
+    at ``max(-dn x ratio, sqrt(free_mps^2 - dn^2))`` (the second term, with ``free_mps``
+    given, lets the whole deviation reach ``free_mps``, below the autopilot's saturation).
+    Rows that leave the command as it is are skipped; the vehicles advance together from one
+    capped row to the next.
     """
     who = veh[rows]
     ahead = np.arange(rows.size)
@@ -739,6 +755,8 @@ def _brake_pass(
         tangential = dev - normal
         t_norm = np.linalg.norm(tangential, axis=1)
         t_cap = -dn * ratio[r]
+        if free_mps is not None:
+            t_cap = np.maximum(t_cap, np.sqrt(np.maximum(free_mps * free_mps - dn * dn, 0.0)))
         hits = np.flatnonzero((dn < 0.0) & (t_norm > t_cap))
         if hits.size == 0:
             break

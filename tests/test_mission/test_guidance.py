@@ -514,3 +514,44 @@ def test_a_building_constraint_holds_against_a_team_mate_pushing_towards_it() ->
     allowed = float(allowed_closing_speed(clearance, avoid.decel_mps2, avoid.tau_s))
     assert 0.4 < allowed < 0.7  # the case: close to the wall, little closing speed allowed
     assert float(vel_sp[0] @ toward) <= allowed + 1e-3  # FCL distances: ~1e-5 relative
+
+
+def test_four_team_mates_converging_on_their_slots_can_turn() -> None:
+    """Four UAVs come at their slots (the tetrahedron of radius 3 m) from 20-40 m, each at
+    8-16 m/s from its own side, as a team does after its allocation. The braking-before-turning
+    cap acted on every pair row with a slight braking deviation and held the commands within
+    tenths of a m/s of the measured velocities: 19.1 s until all four were within 1 m of their
+    slots (the full-stack case: seed 35 of the paper scenario lost its target). Deviations below
+    the autopilot's saturation are left alone: 13.8 s (closest pair 2.8 m, was 1.5 m)."""
+    slots = np.array([0.0, 0.0, 25.0]) + 3.0 * np.array(
+        [[0.0, 0.0, 1.0], [0.943, 0.0, -1 / 3], [-0.471, 0.816, -1 / 3], [-0.471, -0.816, -1 / 3]]
+    )
+    p = np.array(
+        [[-0.1, -24.7, 37.4], [14.3, 30.1, 13.4], [14.3, -18.3, 34.8], [-13.9, 19.1, 53.5]]
+    )
+    v = np.array([[6.4, 3.9, -6.1], [-0.7, -13.9, 0.2], [-6.1, 12.8, -7.2], [6.2, -6.0, -4.9]])
+    avoid = make(4, np.zeros((0, 4)))
+    assert avoid.params.brake_free_deviation_mps == 1.5
+    a = np.zeros_like(p)
+    lag_s, attitude_lag_s = 0.35, 0.15  # the per-axis saturated autopilot of fly_tilt_limited
+    settled_s, min_pair, t_s = None, np.inf, 0.0
+    for _ in range(round(30.0 / DT_MISSION)):
+        err = slots - p
+        d = np.linalg.norm(err, axis=1, keepdims=True)
+        # The mission's approach law: linear (0.7 /s) near the slot, a 2.5 m/s^2 braking curve out.
+        v_des = err / np.maximum(d, 1e-9) * np.minimum(0.7 * d, np.sqrt(2.0 * 2.5 * d))
+        pos_sp, vel_sp = avoid(p, v, slots, v_des)
+        for _ in range(round(DT_MISSION / DT_PHYS)):
+            a_cmd = np.clip((vel_sp + (pos_sp - p) - v) / lag_s, -A_MAX, A_MAX)
+            norm = np.linalg.norm(a_cmd, axis=1, keepdims=True)
+            a_cmd *= np.minimum(1.0, A_MAX / np.maximum(norm, 1e-12))
+            a += (a_cmd - a) * DT_PHYS / attitude_lag_s
+            v = v + a * DT_PHYS
+            p = p + v * DT_PHYS
+            t_s += DT_PHYS
+            pair = np.linalg.norm(p[:, None] - p[None], axis=2)[np.triu_indices(4, 1)]
+            min_pair = min(min_pair, float(pair.min()))
+            if settled_s is None and np.linalg.norm(slots - p, axis=1).max() < 1.0:
+                settled_s = t_s
+    assert settled_s is not None and settled_s < 16.0, f"settled at {settled_s} s"
+    assert min_pair > 2.0, f"closest pair {min_pair:.2f} m"
