@@ -169,6 +169,17 @@ class MissionConfig:
         on it no longer beat the pusher's lag behind a target that flees from it (the target
         stalled 7 m from its spot in seed 3 of the paper scenario and in 1 of 7 herding-only
         runs; with 3 m all 7 herded).
+    cage_radius_m : float or None
+        While herding or parked, a team whose target estimate is within this distance [m] of
+        the spot stands still about the spot: slot k at ``spot + rho* d_k`` (the untilted
+        directions), no feed-forward. The target, fleeing the four, settles where their pushes
+        balance, in the middle, and no loop member -> target -> member runs through the links.
+        With the slots about the moving target, over 100 ms links the formation rang next to
+        its spot (one member 2.4-4.6 m from its target, period 3 s: beyond the target's 4 m
+        sensing range the three others pushed the target at it, and its braking constraint
+        backed it off) and the target sat 1-2 m from its spot, not herded in 810 s (seed 0 of
+        the paper scenario; with the cage herded at 260.2 s). Without delay, seed 0 herds
+        1.6 s later (230.5 s and 245.1 s). None: the slots follow the target to the end.
     approach_gain_per_s, approach_decel_mps2 : float
         A UAV flying to a goal g moving at g' is commanded ``g' + min(K d, sqrt(2 a d)) e``
         (d the distance, e its direction): a linear approach of gain K [1/s] near the goal and,
@@ -290,6 +301,7 @@ class MissionConfig:
     setpoint_radius_m: float = 2.0
     setpoint_lead_s: float = 0.05
     park_radius_m: float = 1.0
+    cage_radius_m: float | None = 2.0
     park_hold_s: float = 5.0
     rebroadcast_s: float = 1.0
     bid_window_s: float = 0.3
@@ -710,6 +722,17 @@ class Mission:
         est = self._estimate(i, j, t_s)
         if est is None:
             return None
+        cage = self.cfg.cage_radius_m
+        if (
+            cage is not None
+            and phase in (Phase.HERDING, Phase.PARKED)
+            and float(np.linalg.norm(est[0] - self._spot_of[j])) <= cage
+        ):
+            # Next to its spot the formation stands still about the spot (a fixed cage): the
+            # target settles where the pushes balance, in the middle.
+            goal = self._spot_of[j] + self.cfg.rho_star_m * self._dirs[slot]
+            goal[2] = max(goal[2], self._lo[2] + self.cfg.ground_clearance_m)
+            return goal, np.zeros(3)
         offs = self._slot_offsets(phase, est, j)
         goal = est[0] + offs[slot]
         goal[2] = max(goal[2], self._lo[2] + self.cfg.ground_clearance_m)

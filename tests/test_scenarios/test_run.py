@@ -99,6 +99,22 @@ def test_capture_of_a_fleeing_target_over_a_100_ms_link(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
+def test_herding_next_to_the_spot_over_a_100_ms_link(tmp_path: Path) -> None:
+    """The paper scenario at seed 0, 100 ms each way: with the slots about the moving target to
+    the end, the formation rang next to the spot (one member 2.4-4.6 m from its target, period
+    3 s) and target 1, captured at 90.6 s, was not herded in 900 s. Within 2 m of its spot the
+    team stands still about the spot (``MissionConfig.cage_radius_m``): herded at 260.2 s."""
+    scn = load(builtin("paper-table4"),
+               overrides=["link.latency_s=0.1", "timing.duration_s=280"])  # fmt: skip
+    summary = run(scn, out_dir=tmp_path)
+    assert summary["collisions"] == 0
+    first = summary["targets"][0]
+    assert first["captured_s"] is not None and first["herded_s"] is not None, first
+    assert first["final_distance_to_spot_m"] < 1.0
+    assert first["final_radius_error_m"] < 0.05
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("flavour", ["px4", "ardupilot"])
 def test_small_scenario_captured_and_herded_with_each_autopilot_flavour(
     tmp_path: Path, flavour: str
