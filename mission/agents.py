@@ -730,13 +730,11 @@ class Mission:
         ):
             # Next to its spot the formation stands still about the spot (a fixed cage): the
             # target settles where the pushes balance, in the middle.
-            goal = self._spot_of[j] + self.cfg.rho_star_m * self._dirs[slot]
-            goal[2] = max(goal[2], self._lo[2] + self.cfg.ground_clearance_m)
-            return goal, np.zeros(3)
-        offs = self._slot_offsets(phase, est, j)
-        goal = est[0] + offs[slot]
+            goal, feed = self._spot_of[j] + self.cfg.rho_star_m * self._dirs[slot], np.zeros(3)
+        else:
+            goal, feed = est[0] + self._slot_offsets(phase, est, j)[slot], est[1]
         goal[2] = max(goal[2], self._lo[2] + self.cfg.ground_clearance_m)
-        return goal, est[1]
+        return goal, feed
 
     def _free(self, i: int) -> bool:
         return self._mode.get(i) == "search" and bool(self._alive[i])

@@ -340,6 +340,25 @@ def test_ground_and_arena_walls_are_never_crossed() -> None:
     assert traj[-1, 1, 0] > hi[0] - 1.0
 
 
+def tilt_limited_step(
+    p: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    pos_sp: np.ndarray,
+    vel_sp: np.ndarray,
+    lag_s: float,
+    attitude_lag_s: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One DT_PHYS step of point masses behind the per-axis saturated autopilot of
+    :func:`fly_tilt_limited`: position, velocity and acceleration (n, 3) after the step."""
+    a_cmd = np.clip((vel_sp + (pos_sp - p) - v) / lag_s, -A_MAX, A_MAX)
+    norm = np.linalg.norm(a_cmd, axis=1, keepdims=True)
+    a_cmd *= np.minimum(1.0, A_MAX / np.maximum(norm, 1e-12))
+    a = a + (a_cmd - a) * DT_PHYS / attitude_lag_s
+    v = v + a * DT_PHYS
+    return p + v * DT_PHYS, v, a
+
+
 def fly_tilt_limited(
     avoid: Avoidance,
     pos: np.ndarray,
@@ -365,12 +384,7 @@ def fly_tilt_limited(
         v_des *= np.minimum(1.0, 18.0 / np.linalg.norm(v_des, axis=1, keepdims=True))
         pos_sp, vel_sp = avoid(p, v, goal, v_des)
         for _ in range(round(DT_MISSION / DT_PHYS)):
-            a_cmd = np.clip((vel_sp + (pos_sp - p) - v) / lag_s, -A_MAX, A_MAX)
-            norm = np.linalg.norm(a_cmd, axis=1, keepdims=True)
-            a_cmd *= np.minimum(1.0, A_MAX / np.maximum(norm, 1e-12))
-            a += (a_cmd - a) * DT_PHYS / attitude_lag_s
-            v = v + a * DT_PHYS
-            p = p + v * DT_PHYS
+            p, v, a = tilt_limited_step(p, v, a, pos_sp, vel_sp, lag_s, attitude_lag_s)
             clearance.append(cylinder_clearance(p, cylinders).min(axis=1))
     return np.array(clearance)
 
@@ -542,12 +556,7 @@ def test_four_team_mates_converging_on_their_slots_can_turn() -> None:
         v_des = err / np.maximum(d, 1e-9) * np.minimum(0.7 * d, np.sqrt(2.0 * 2.5 * d))
         pos_sp, vel_sp = avoid(p, v, slots, v_des)
         for _ in range(round(DT_MISSION / DT_PHYS)):
-            a_cmd = np.clip((vel_sp + (pos_sp - p) - v) / lag_s, -A_MAX, A_MAX)
-            norm = np.linalg.norm(a_cmd, axis=1, keepdims=True)
-            a_cmd *= np.minimum(1.0, A_MAX / np.maximum(norm, 1e-12))
-            a += (a_cmd - a) * DT_PHYS / attitude_lag_s
-            v = v + a * DT_PHYS
-            p = p + v * DT_PHYS
+            p, v, a = tilt_limited_step(p, v, a, pos_sp, vel_sp, lag_s, attitude_lag_s)
             t_s += DT_PHYS
             pair = np.linalg.norm(p[:, None] - p[None], axis=2)[np.triu_indices(4, 1)]
             min_pair = min(min_pair, float(pair.min()))
