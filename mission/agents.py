@@ -523,8 +523,12 @@ class Mission:
             # a member beside a jinking target from being braked off its slot (with it cleared
             # for every team UAV, seed 0 captured its second target 1270 s after the team was
             # complete instead of 33 s).
-            may_pass = np.ones(self.n, dtype=bool)
+            # Nor a target another team serves (as far as the agent knows): nothing to detect.
+            may_pass = np.ones((self.n, self.n), dtype=bool)
             may_pass[list(self._lost_wp)] = False
+            for i, known in self._known_leader.items():
+                mine = self._my_target(i)
+                may_pass[i, [j for j in known if j != mine]] = False
             self._avoid.set_passing(may_pass)
         if self._avoid is not None:
             des_p, des_v = self._avoid(pos, vel, des_p, des_v)
@@ -750,9 +754,20 @@ class Mission:
         src = int(msg["src"])
         heard = self._lead.get(i)
         if heard is not None and heard.target == j and src in heard.members:
-            heard.heard_s[src] = t_s  # any message of a member shows it is still in the team
+            if not msg.get("report"):  # a report is from a searcher no longer in the team
+                heard.heard_s[src] = t_s  # any other message shows it is still in the team
         if kind in ("info", "track"):
             self._store(i, j, msg["pos"], msg["vel"], float(msg["t_obs"]))
+        if msg.get("report") and (heard is None or heard.target != j):
+            # A free searcher's report to a leader that no longer leads j (the sender missed
+            # the disband broadcast): it tells the sender, who may then lead j itself.
+            self._send(t_s, i, src, type="disbanded", target=j)
+            return
+        if kind == "disbanded":
+            known = self._known_leader[i].get(j)
+            if known is not None and known[0] == src:
+                self._known_leader[i].pop(j)
+            return
         if kind == "info":
             leader, det = int(msg["leader"]), float(msg["detected_s"])
             self._known_leader[i][j] = (leader, det)
@@ -900,7 +915,7 @@ class Mission:
                         else:
                             self._send(t_s, i, known[0], type="track", target=j,
                                        pos=pos[j].copy(), vel=vel[j].copy(),
-                                       t_obs=t_s)  # fmt: skip
+                                       t_obs=t_s, report=True)  # fmt: skip
 
     def _my_target(self, i: int) -> int | None:
         if i in self._lead:
@@ -1055,6 +1070,7 @@ class Mission:
             if u != i:
                 self._send(t_s, i, u, type="release", target=lead.target)
         self._known_leader[i].pop(lead.target, None)
+        self._send(t_s, i, None, type="disbanded", target=lead.target)
         self._mode[i] = "search"
         self._leg.pop(i, None)
         self._leg_from.pop(i, None)

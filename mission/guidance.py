@@ -361,7 +361,7 @@ class Avoidance:
         self.last_active = np.zeros(self.n, dtype=bool)
         self._last_cmd = np.zeros((self.n, 3))
         self.silent = np.zeros(self.n, dtype=bool)
-        self.may_pass = np.ones(self.n, dtype=bool)
+        self.may_pass = np.ones((self.n, self.n), dtype=bool)
 
     def set_silent(self, silent: NDArray[np.bool_]) -> None:
         """Mark vehicles whose link went silent, shape (n,) bool: they no longer yield.
@@ -375,17 +375,29 @@ class Avoidance:
         self.silent = mask.copy()
 
     def set_passing(self, may_pass: NDArray[np.bool_]) -> None:
-        """Mark the vehicles that may pass a target on a miss course, shape (n,) bool (default
-        all; see ``AvoidanceParams.target_pass_miss_m``).
+        """Mark who may pass a target on a miss course (default all; see
+        ``AvoidanceParams.target_pass_miss_m``).
 
-        The mission clears it for team UAVs searching for their lost target: they need not
-        cross the 3 m detection radius (they see their target out to the track radius), and
-        on the miss rule one flew through its target at 9 m/s when the target swerved into a
-        course that had missed it by 2.5 m.
+        Parameters
+        ----------
+        may_pass : ndarray of bool, shape (n,) or (n, n)
+            Per vehicle, or per pair: ``may_pass[i, k]``, vehicle ``i`` may pass vehicle ``k``
+            (only the rows of a cooperating vehicle against a non-cooperating one use it).
+
+        The mission clears it for team UAVs searching for their lost target (they need not
+        cross the 3 m detection radius: they see their target out to the track radius; on the
+        miss rule one flew through its target at 9 m/s when the target swerved into a course
+        that had missed it by 2.5 m), and for every UAV against a target it knows another
+        team serves (nothing to detect there: a free searcher at 16 m/s on a miss course flew
+        through a herding formation and passed its target at 0.69 m).
         """
         mask = np.asarray(may_pass, dtype=bool)
-        if mask.shape != (self.n,):
-            raise ValueError(f"may_pass: expected shape ({self.n},), got {mask.shape}")
+        if mask.shape == (self.n,):
+            mask = np.repeat(mask[:, None], self.n, axis=1)
+        if mask.shape != (self.n, self.n):
+            raise ValueError(
+                f"may_pass: expected shape ({self.n},) or ({self.n}, {self.n}), got {mask.shape}"
+            )
         self.may_pass = mask.copy()
 
     def __call__(
@@ -487,7 +499,7 @@ class Avoidance:
             # visit them in this order, vehicle by vehicle.
             can_bind = bound < self.max_speed_mps[veh]
             if prm.target_pass_miss_m is not None and mixed.any():
-                mx = np.flatnonzero(mixed & self.may_pass[veh])  # searcher-target rows only
+                mx = np.flatnonzero(mixed & self.may_pass[veh, other])  # searcher-target rows
                 r = toward[mx] * dist[mx, None]
                 miss = prm.target_pass_miss_m
                 passing = (_miss_distance(r, v[veh[mx]] - vq[mx]) >= miss) & (

@@ -587,3 +587,72 @@ def test_a_member_that_left_on_lost_rosters_is_dropped_and_replaced():
     assert lost is not None and lost["t_s"] >= t + cfg.member_timeout_s - 0.1
     team = m.teams()[0]
     assert len(team.members) == 4, team.members
+
+
+@pytest.mark.parametrize("lost", [False, True])
+def test_a_target_whose_team_gave_up_can_be_led_by_a_searcher_that_heard_of_it(lost):
+    """Four searchers next to the target form its team; a fifth, 40 m off, hears the leader's
+    info, bids, is not chosen and keeps searching. The target then vanishes out of every
+    member's sight and the leader gives up (``lost_track_s``). When the fifth searcher later
+    comes within detection range, it leads the target: told of the disband by the leader's
+    broadcast, or (the broadcast lost) by the old leader's answer to its first track report.
+    Before, it reported to the old leader for ever and nobody who had heard of the target could
+    lead it again."""
+    near = [(100.0 + dx, 100.0 + dy, 20.0) for dx, dy in ((2.5, 0), (-5, 0), (0, 5), (0, -5))]
+    cfg, x = make([*near, (140.0, 100.0, 20.0)], [(100.0, 100.0, 20.0)],
+                  reacquire_after_s=None, lost_track_s=5.0)  # fmt: skip
+    m = Mission(cfg, np.random.default_rng(0))
+    if lost:
+        send = m._send
+
+        def drop_disband_broadcast(t_s, src, to, **msg):
+            if not (msg["type"] == "disbanded" and to is None):
+                send(t_s, src, to, **msg)
+
+        m._send = drop_disband_broadcast
+    events, t = run(m, cfg, x, 5.0, until=lambda ev: first(ev, "team_complete") is not None)
+    done = first(events, "team_complete")
+    assert done is not None and 4 not in done["members"]
+    assert 5 in m._known_leader[4]
+    dt, gone = cfg.dt_s, False
+    while not gone and t < 20.0:  # out of sight, still
+        x[5, 0:3], x[5, 3:6] = (100.0, 100.0, 80.0), 0.0
+        sp = m.tick(t, x)
+        step(cfg, x, sp, dt)
+        gone = first(m.drain_events(), "lost_target") is not None
+        t += dt
+    assert gone
+    led = None
+    t_end = t + 3.0
+    while led is None and t < t_end:
+        x[5, 0:3] = x[4, 0:3] + (2.0, 0.0, 0.0)  # next to the fifth searcher
+        x[5, 3:6] = 0.0
+        sp = m.tick(t, x)
+        step(cfg, x, sp, dt)
+        led = first(m.drain_events(), "detected", uav=4, target=5)
+        t += dt
+    assert led is not None
+
+
+def test_only_the_team_may_pass_a_target_it_serves():
+    """The mission's passing marks, per pair: once a team serves target 5, the searcher that
+    heard of it (4) is braked against it on a miss course like against any obstacle; the team
+    keeps the miss rule for its own target, and everyone keeps it for the target nobody has
+    found (6), which they must pass within the detection radius to find."""
+    from mission.collision import CollisionWorld
+    from mission.guidance import Avoidance, AvoidanceParams
+
+    near = [(100.0 + dx, 100.0 + dy, 20.0) for dx, dy in ((2.5, 0), (-5, 0), (0, 5), (0, -5))]
+    cfg, x = make([*near, (140.0, 100.0, 20.0)], [(100.0, 100.0, 20.0), (30.0, 30.0, 20.0)])
+    radius = np.full(7, 0.3)
+    coop = np.array([True] * 5 + [False] * 2)
+    avoid = Avoidance(CollisionWorld(np.zeros((0, 4)), radius), AvoidanceParams(),
+                      cfg.max_speed_mps, radius, cfg.dt_s, cooperative=coop)  # fmt: skip
+    m = Mission(cfg, np.random.default_rng(0), avoid=avoid)
+    assert avoid.may_pass.all()
+    events, _ = run(m, cfg, x, 5.0, until=lambda ev: first(ev, "team_complete") is not None)
+    done = first(events, "team_complete")
+    assert done is not None and set(done["members"]) == {0, 1, 2, 3}
+    assert not avoid.may_pass[4, 5]
+    assert avoid.may_pass[[0, 1, 2, 3], 5].all()
+    assert avoid.may_pass[:, 6].all()

@@ -163,6 +163,30 @@ def test_a_vehicle_not_allowed_to_pass_is_braked_on_a_miss_course() -> None:
         avoid.set_passing(np.ones(3, dtype=bool))
 
 
+@pytest.mark.parametrize("served", [False, True])
+def test_passing_is_set_per_pair(served: bool) -> None:
+    # Per pair: the searcher may pass target 1 but not target 2 (one another team serves).
+    # Passing target 2 on the 2.5 m miss course it is held off beyond 3 m; passing target 1,
+    # the same course brings it within the detection radius.
+    coop = np.array([True, False, False])
+    avoid = make(3, np.zeros((0, 4)), cooperative=coop)
+    may = np.ones((3, 3), dtype=bool)
+    may[0, 2] = False
+    avoid.set_passing(may)
+    on, off = (2, 1) if served else (1, 2)
+    pos = np.zeros((3, 3))
+    pos[0] = [0.0, 2.5, 10.0]
+    pos[on] = [80.0, 0.0, 10.0]
+    pos[off] = [80.0, 150.0, 10.0]  # far off the course
+    vel = np.zeros((3, 3))
+    vel[0] = [18.0, 0.0, 0.0]
+    goal = pos.copy()
+    goal[0] = [200.0, 2.5, 10.0]
+    traj, _, _ = fly(avoid, pos, vel, goal, 12.0, np.zeros((0, 4)))
+    closest = float(np.linalg.norm(traj[:, 0] - traj[:, on], axis=1).min())
+    assert (closest > 3.0) if served else (0.6 < closest < 3.0)
+
+
 def test_raw_goal_behind_a_building_is_not_passed_through_at_rest() -> None:
     # At rest 12 m in front of a building, the goal 40 m behind it. The slew-limited command
     # (close to the measured velocity) breaks no braking bound yet, but the raw goal would make
