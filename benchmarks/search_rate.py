@@ -1,0 +1,190 @@
+"""The search as a Poisson process: detection rates measured over a sweep against a model.
+
+A searcher flying at speed ``v`` sweeps a tube of cross-section ``pi r^2`` (``r`` the detection
+radius); a target somewhere in the targets' flight box of volume ``V`` with relative density
+``rho(x)`` (mean 1 over the box) is met at the rate
+
+    k = pi r^2 <rho(x) |v|> / V                                   [1/s per searcher-target pair]
+
+where ``<.>`` averages over the free searchers' samples (the searcher's speed, not the relative
+speed: the targets wander at 1.5 m/s against about 13 m/s). The density of random-waypoint
+wandering is ``prod_axes 6 u (1 - u)`` (u the relative position along the axis; see
+``mission/README.md``). If the search forgets fast (it does: a target crosses a 6 m cell in a few
+seconds), detections arrive as a Poisson process at the rate ``k n_free n_undetected``.
+
+Measured, from a sweep folder (``encircle sweep ... --out DIR``): every run's decision log gives
+the number of free searchers and of targets not yet detected over time; the maximum-likelihood
+rate is the number of first detections over the exposure ``sum n_free n_undetected dt``
+(runs that end before a detection count their exposure: censoring). Printed separately for the
+exposure with two targets undetected (eight searchers at the start) and with one (four free
+searchers), and the model's ``k`` from the free searchers' positions and speeds in the
+timeseries. With the rate, the chance that the last target of the paper scenario is still not
+found ``T`` seconds after its four searchers are free is ``exp(-4 k T)``.
+
+    python benchmarks/search_rate.py runs/sweep-paper [--model-runs 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from mission.targets import TargetParams, flight_box
+from scenarios.loader import load
+from scenarios.runner import arena_bounds
+
+BUSY = ("detected", "assigned")
+FREE = ("released", "lost_target", "yielded")
+
+
+def exposure(events: list[dict], searchers: set[str], targets: set[str], end_s: float) -> dict:
+    """Exposure [searcher-target s] and first detections of one run, split by how many targets
+    were still undetected (keys 2, 1, ...)."""
+    busy: set[str] = set()
+    undetected = set(targets)
+    out: dict[int, list[float]] = {}
+    t_prev = 0.0
+
+    def accrue(t: float) -> None:
+        n_u = len(undetected)
+        if n_u:
+            row = out.setdefault(n_u, [0.0, 0.0])
+            row[0] += (len(searchers) - len(busy)) * n_u * (t - t_prev)
+
+    for e in events:
+        t = float(e["t_s"])
+        accrue(t)
+        t_prev = t
+        uav = e.get("uav")
+        name = None if uav is None else str(uav)
+        if e["kind"] == "detected" and str(e["target"]) in undetected:
+            out.setdefault(len(undetected), [0.0, 0.0])[1] += 1
+            undetected.discard(str(e["target"]))
+        if e["kind"] in BUSY and name is not None:
+            busy.add(name)
+        elif e["kind"] in FREE and name is not None:
+            busy.discard(name)
+        elif e["kind"] == "lost_member" and name is not None:
+            busy.discard(name)
+            searchers.discard(name)  # gone (link lost)
+    accrue(end_s)
+    return out
+
+
+def model_rate(
+    run_dir: Path,
+    events: list[dict],
+    box: tuple[np.ndarray, np.ndarray],
+    radius_m: float,
+    stride: int = 10,
+) -> tuple[float, float, float, int]:
+    """``k`` of the model from one run's free searchers: (k [1/s], <rho |v|>, <|v|>, samples)."""
+    lo, hi = box
+    # Free intervals per searcher from the decision log.
+    busy_since: dict[str, list[tuple[float, float]]] = {}
+    start: dict[str, float] = {}
+    for e in events:
+        name = None if e.get("uav") is None else str(e["uav"])
+        if name is None:
+            continue
+        if e["kind"] in BUSY and name not in start:
+            start[name] = float(e["t_s"])
+        elif e["kind"] in (*FREE, "lost_member") and name in start:
+            busy_since.setdefault(name, []).append((start.pop(name), float(e["t_s"])))
+    for name, t0 in start.items():
+        busy_since.setdefault(name, []).append((t0, math.inf))
+    rv, sp = [], []
+    with open(run_dir / "timeseries.csv", newline="") as fh:
+        for k, row in enumerate(csv.DictReader(fh)):
+            if k % stride or row["role"] != "searcher":
+                continue
+            t = float(row["t_s"])
+            if any(a <= t < b for a, b in busy_since.get(row["vehicle"], ())):
+                continue
+            p = np.array([float(row["x"]), float(row["y"]), float(row["z"])])
+            v = math.sqrt(sum(float(row[c]) ** 2 for c in ("vx", "vy", "vz")))
+            u = (p - lo) / (hi - lo)
+            rho = float(np.prod(np.clip(6.0 * u * (1.0 - u), 0.0, None)))
+            rv.append(rho * v)
+            sp.append(v)
+    vol = float(np.prod(hi - lo))
+    mean_rv = float(np.mean(rv)) if rv else 0.0
+    return (
+        math.pi * radius_m**2 * mean_rv / vol,
+        mean_rv,
+        float(np.mean(sp)) if sp else 0.0,
+        len(rv),
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("sweep", type=Path, help="sweep folder (with runs/<id>/)")
+    ap.add_argument("--model-runs", type=int, default=20,
+                    help="runs whose timeseries feed the model (default 20)")  # fmt: skip
+    args = ap.parse_args(argv)
+    runs = sorted(d for d in (args.sweep / "runs").iterdir() if (d / "summary.json").exists())
+    if not runs:
+        print(f"no finished runs in {args.sweep / 'runs'}", file=sys.stderr)
+        return 1
+    totals: dict[int, list[float]] = {}
+    models = []
+    done = 0
+    for d in runs:
+        summary = json.loads((d / "summary.json").read_text())
+        if not summary.get("complete"):
+            continue
+        done += 1
+        sc = load(d / "scenario.toml")
+        names = [v.id for v in sc.vehicles]
+        searchers = {str(i) for i, v in enumerate(sc.vehicles) if v.role == "searcher"}
+        targets = {str(i) for i, v in enumerate(sc.vehicles) if v.role == "target"}
+        events = [json.loads(line) for line in (d / "decisions.jsonl").open()]
+        for row in exposure(events, set(searchers), targets, float(summary["sim_time_s"])).items():
+            acc = totals.setdefault(row[0], [0.0, 0.0])
+            acc[0] += row[1][0]
+            acc[1] += row[1][1]
+        if done <= args.model_runs:
+            # The targets' flight box as the mission builds it (wall margin rho* + 2 m, the
+            # MissionConfig default; altitude band of TargetParams).
+            a_lo, a_hi = arena_bounds(sc)
+            box = flight_box(a_lo, a_hi, TargetParams(margin_m=sc.mission.rho_star_m + 2.0))
+            ev_named = [{**e, "uav": None if e.get("uav") is None else names[int(e["uav"])]}
+                        for e in events]  # fmt: skip
+            models.append(model_rate(d, ev_named, box, sc.mission.detection_radius_m))
+    print(f"finished runs: {done}")
+    for n_u in sorted(totals, reverse=True):
+        expo, det = totals[n_u]
+        k = det / expo if expo else float("nan")
+        lo_ci = 0.5 * _chi2_ppf(0.025, 2 * det) / expo if det else 0.0
+        hi_ci = 0.5 * _chi2_ppf(0.975, 2 * det + 2) / expo
+        print(f"{n_u} undetected: {int(det)} first detections over {expo:.0f} searcher-target s: "
+              f"k = {k:.3e} /s (95 % CI {lo_ci:.3e}-{hi_ci:.3e})")  # fmt: skip
+    if models:
+        k_m = float(np.mean([m[0] for m in models]))
+        print(f"model over {len(models)} runs: k = {k_m:.3e} /s (<rho |v|> "
+              f"{np.mean([m[1] for m in models]):.2f} m/s, free searcher speed "
+              f"{np.mean([m[2] for m in models]):.2f} m/s)")  # fmt: skip
+    one = totals.get(1)
+    if one and one[1]:
+        k1 = one[1] / one[0]
+        for t in (600.0, 1800.0, 3300.0):
+            print(f"last target, four free searchers: P(not found in {t:.0f} s) = "
+                  f"{math.exp(-4.0 * k1 * t):.3f}")  # fmt: skip
+    return 0
+
+
+def _chi2_ppf(q: float, dof: float) -> float:
+    from scipy.stats import chi2
+
+    return float(chi2.ppf(q, dof))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
