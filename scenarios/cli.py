@@ -207,6 +207,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             stop=sig.stop,
             progress=not args.quiet,
             physics=args.physics,
+            retry_errors=args.retry_errors,
         )
     agg = result.get("aggregate", {})
     if args.json:
@@ -333,6 +334,11 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--physics", choices=("fmu", "numpy"), default="fmu")
     sw.add_argument("--json", action="store_true", help="print the whole aggregate as JSON")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw.add_argument(
+        "--retry-errors",
+        action="store_true",
+        help="run again the recorded runs that ended in an error (e.g. a full disk)",
+    )
     sw.set_defaults(func=_cmd_sweep)
 
     sc = sub.add_parser("schema", help="print the scenario JSON Schema")

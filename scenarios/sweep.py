@@ -406,6 +406,9 @@ class _Table:
     def done(self, run_id: str) -> bool:
         return run_id in self.rows
 
+    def failed(self, run_id: str) -> bool:
+        return self.rows.get(run_id, {}).get("status") == "error"
+
     def record(self, row: dict[str, Any]) -> None:
         with self._lock:
             with self.jsonl.open("a", encoding="utf-8") as f:
@@ -659,6 +662,7 @@ def sweep(
     progress: bool = False,
     physics: str = "fmu",
     client: Any = None,
+    retry_errors: bool = False,
 ) -> dict[str, Any]:
     """Run a Monte Carlo sweep on Dask; resumable, one row per run.
 
@@ -689,6 +693,9 @@ def sweep(
         Passed to ``run()``.
     client : distributed.Client, optional
         Use this client (not closed here); overrides ``scheduler`` and ``workers``.
+    retry_errors : bool
+        Run again the recorded runs whose status is ``error`` (a full disk, a lost worker);
+        their new rows replace the old ones. By default an error row is a finished run.
 
     Returns
     -------
@@ -712,9 +719,14 @@ def sweep(
     out.mkdir(parents=True, exist_ok=True)
     _check_manifest(out / "sweep.json", _manifest(base, physics, param_keys))
     table = _Table(out, specs, param_keys)
-    todo = [s for s in specs if not table.done(s.run_id)]
+    todo = [
+        s for s in specs if not table.done(s.run_id) or (retry_errors and table.failed(s.run_id))
+    ]
     skipped = len(specs) - len(todo)
-    errors = sum(1 for r in table.rows.values() if r.get("status") == "error")
+    retried = {s.run_id for s in todo if table.done(s.run_id)}
+    errors = sum(
+        1 for k, r in table.rows.items() if r.get("status") == "error" and k not in retried
+    )
     bar = _Bar(progress, len(specs), skipped)
     ran = 0
     own: list[Any] = []

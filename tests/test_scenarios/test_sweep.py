@@ -221,20 +221,23 @@ def test_a_failed_run_is_recorded_and_the_sweep_goes_on(
 ) -> None:
     from distributed import Client, LocalCluster
 
-    def fake_run(scn: Any, **kw: Any) -> dict[str, Any]:
-        if scn.seed == 1:
-            raise RuntimeError("boom in seed 1")
-        summary = {
-            "seed": scn.seed,
-            "complete": scn.seed == 0,
-            "success": scn.seed == 0,
-            "collisions": scn.seed,
+    def fake_summary(seed: int) -> dict[str, Any]:
+        return {
+            "seed": seed,
+            "complete": seed == 0,
+            "success": seed == 0,
+            "collisions": seed,
             "sim_time_s": 25.0,
             "wall_time_s": 1.0,
             "real_time_factor": 25.0,
-            "min_distance_m": {"uav_uav": {"value": 1.5 + scn.seed}},
-            "targets": [{"id": "target1", "captured_s": 10.0 + scn.seed, "herded_s": None}],
+            "min_distance_m": {"uav_uav": {"value": 1.5 + seed}},
+            "targets": [{"id": "target1", "captured_s": 10.0 + seed, "herded_s": None}],
         }
+
+    def fake_run(scn: Any, **kw: Any) -> dict[str, Any]:
+        if scn.seed == 1:
+            raise RuntimeError("boom in seed 1")
+        summary = fake_summary(scn.seed)
         if scn.seed == 2:
             summary["error"] = "FmuError: state is not finite"
         return summary
@@ -260,6 +263,20 @@ def test_a_failed_run_is_recorded_and_the_sweep_goes_on(
     # A restart runs nothing: failed runs are finished runs.
     again = sweep(scenario, 3, out_dir=tmp_path, client=client_free())
     assert again["ran"] == 0 and again["skipped"] == 3
+    # Unless asked to retry them: only the two error rows run again, and their new rows
+    # (the fault gone) replace the old ones in the table and the aggregate.
+    monkeypatch.setattr(runner, "run", lambda scn, **kw: {**fake_summary(scn.seed)})
+    with (
+        LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                     dashboard_address=None) as cluster,
+        Client(cluster) as client,
+    ):  # fmt: skip
+        retried = sweep(scenario, 3, out_dir=tmp_path, client=client, retry_errors=True)
+    assert retried["ran"] == 2 and retried["skipped"] == 1
+    assert [r["status"] for r in retried["rows"]] == ["ok", "ok", "ok"]
+    assert retried["aggregate"]["errors"] == 0
+    with (tmp_path / "runs.csv").open() as f:
+        assert [row["status"] for row in csv.DictReader(f)] == ["ok", "ok", "ok"]
 
 
 def client_free() -> Any:
