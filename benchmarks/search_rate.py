@@ -28,12 +28,14 @@ from __future__ import annotations
 
 import argparse
 import csv
+import itertools
 import json
 import math
 import sys
 from pathlib import Path
 
 import numpy as np
+from scipy.stats import chi2
 
 from mission.targets import TargetParams, flight_box
 from scenarios.loader import load
@@ -43,69 +45,74 @@ BUSY = ("detected", "assigned")
 FREE = ("released", "lost_target", "yielded")
 
 
-def exposure(events: list[dict], searchers: set[str], targets: set[str], end_s: float) -> dict:
-    """Exposure [searcher-target s] and first detections of one run, split by how many targets
-    were still undetected (keys 2, 1, ...)."""
-    busy: set[str] = set()
-    undetected = set(targets)
-    out: dict[int, list[float]] = {}
-    t_prev = 0.0
-
-    def accrue(t: float) -> None:
-        n_u = len(undetected)
-        if n_u:
-            row = out.setdefault(n_u, [0.0, 0.0])
-            row[0] += (len(searchers) - len(busy)) * n_u * (t - t_prev)
-
+def busy_intervals(events: list[dict]) -> dict[int, list[tuple[float, float]]]:
+    """Per searcher (fleet index), the intervals [s] it was not free: from a detection or an
+    assignment to its release; a lost link ends it and makes it not free for good."""
+    out: dict[int, list[tuple[float, float]]] = {}
+    start: dict[int, float] = {}
     for e in events:
-        t = float(e["t_s"])
-        accrue(t)
-        t_prev = t
-        uav = e.get("uav")
-        name = None if uav is None else str(uav)
-        if e["kind"] == "detected" and str(e["target"]) in undetected:
-            out.setdefault(len(undetected), [0.0, 0.0])[1] += 1
-            undetected.discard(str(e["target"]))
-        if e["kind"] in BUSY and name is not None:
-            busy.add(name)
-        elif e["kind"] in FREE and name is not None:
-            busy.discard(name)
-        elif e["kind"] == "lost_member" and name is not None:
-            busy.discard(name)
-            searchers.discard(name)  # gone (link lost)
-    accrue(end_s)
+        if e.get("uav") is None:
+            continue
+        uav, t = int(e["uav"]), float(e["t_s"])
+        if e["kind"] in BUSY and uav not in start:
+            start[uav] = t
+        elif e["kind"] in FREE and uav in start:
+            out.setdefault(uav, []).append((start.pop(uav), t))
+        elif e["kind"] == "lost_member":
+            if uav in start:
+                out.setdefault(uav, []).append((start.pop(uav), t))
+            start[uav] = t  # gone: never free again
+    for uav, t0 in start.items():
+        out.setdefault(uav, []).append((t0, math.inf))
+    return out
+
+
+def _busy(intervals: list[tuple[float, float]], t: float) -> bool:
+    return any(a <= t < b for a, b in intervals)
+
+
+def exposure(
+    events: list[dict], searchers: list[int], targets: list[int], end_s: float
+) -> dict[int, list[float]]:
+    """Exposure [searcher-target s] and first detections of one run, split by how many targets
+    were still undetected: ``{n_undetected: [exposure, detections]}``."""
+    busy = busy_intervals(events)
+    first: dict[int, float] = {}
+    for e in events:
+        if e["kind"] == "detected":
+            first.setdefault(int(e["target"]), float(e["t_s"]))
+    cuts = {0.0, end_s, *first.values()}
+    cuts |= {t for iv in busy.values() for ab in iv for t in ab if t < end_s}
+    out: dict[int, list[float]] = {}
+    times = sorted(cuts)
+    for a, b in itertools.pairwise(times):
+        n_u = sum(1 for j in targets if first.get(j, math.inf) > a)
+        if n_u:
+            n_free = sum(1 for i in searchers if not _busy(busy.get(i, []), 0.5 * (a + b)))
+            out.setdefault(n_u, [0.0, 0.0])[0] += n_free * n_u * (b - a)
+    for t in first.values():
+        n_u = 1 + sum(1 for k in targets if first.get(k, math.inf) > t)
+        out.setdefault(n_u, [0.0, 0.0])[1] += 1
     return out
 
 
 def model_rate(
     run_dir: Path,
-    events: list[dict],
+    busy: dict[str, list[tuple[float, float]]],
     box: tuple[np.ndarray, np.ndarray],
     radius_m: float,
     stride: int = 10,
 ) -> tuple[float, float, float, int]:
-    """``k`` of the model from one run's free searchers: (k [1/s], <rho |v|>, <|v|>, samples)."""
+    """``k`` of the model from one run's free searchers (``busy`` by vehicle name, from
+    :func:`busy_intervals`): (k [1/s], <rho |v|> [m/s], <|v|> [m/s], samples)."""
     lo, hi = box
-    # Free intervals per searcher from the decision log.
-    busy_since: dict[str, list[tuple[float, float]]] = {}
-    start: dict[str, float] = {}
-    for e in events:
-        name = None if e.get("uav") is None else str(e["uav"])
-        if name is None:
-            continue
-        if e["kind"] in BUSY and name not in start:
-            start[name] = float(e["t_s"])
-        elif e["kind"] in (*FREE, "lost_member") and name in start:
-            busy_since.setdefault(name, []).append((start.pop(name), float(e["t_s"])))
-    for name, t0 in start.items():
-        busy_since.setdefault(name, []).append((t0, math.inf))
     rv, sp = [], []
     with open(run_dir / "timeseries.csv", newline="") as fh:
         for k, row in enumerate(csv.DictReader(fh)):
             if k % stride or row["role"] != "searcher":
                 continue
             t = float(row["t_s"])
-            if any(a <= t < b for a, b in busy_since.get(row["vehicle"], ())):
+            if _busy(busy.get(row["vehicle"], []), t):
                 continue
             p = np.array([float(row["x"]), float(row["y"]), float(row["z"])])
             v = math.sqrt(sum(float(row[c]) ** 2 for c in ("vx", "vy", "vz")))
@@ -142,28 +149,27 @@ def main(argv: list[str] | None = None) -> int:
             continue
         done += 1
         sc = load(d / "scenario.toml")
-        names = [v.id for v in sc.vehicles]
-        searchers = {str(i) for i, v in enumerate(sc.vehicles) if v.role == "searcher"}
-        targets = {str(i) for i, v in enumerate(sc.vehicles) if v.role == "target"}
+        searchers = [i for i, v in enumerate(sc.vehicles) if v.role == "searcher"]
+        targets = [i for i, v in enumerate(sc.vehicles) if v.role == "target"]
         events = [json.loads(line) for line in (d / "decisions.jsonl").open()]
-        for row in exposure(events, set(searchers), targets, float(summary["sim_time_s"])).items():
-            acc = totals.setdefault(row[0], [0.0, 0.0])
-            acc[0] += row[1][0]
-            acc[1] += row[1][1]
+        end_s = float(summary["sim_time_s"])
+        for n_u, (expo, det) in exposure(events, searchers, targets, end_s).items():
+            acc = totals.setdefault(n_u, [0.0, 0.0])
+            acc[0] += expo
+            acc[1] += det
         if done <= args.model_runs:
             # The targets' flight box as the mission builds it (wall margin rho* + 2 m, the
             # MissionConfig default; altitude band of TargetParams).
             a_lo, a_hi = arena_bounds(sc)
             box = flight_box(a_lo, a_hi, TargetParams(margin_m=sc.mission.rho_star_m + 2.0))
-            ev_named = [{**e, "uav": None if e.get("uav") is None else names[int(e["uav"])]}
-                        for e in events]  # fmt: skip
-            models.append(model_rate(d, ev_named, box, sc.mission.detection_radius_m))
+            busy = {sc.vehicles[i].id: iv for i, iv in busy_intervals(events).items()}
+            models.append(model_rate(d, busy, box, sc.mission.detection_radius_m))
     print(f"finished runs: {done}")
     for n_u in sorted(totals, reverse=True):
         expo, det = totals[n_u]
         k = det / expo if expo else float("nan")
-        lo_ci = 0.5 * _chi2_ppf(0.025, 2 * det) / expo if det else 0.0
-        hi_ci = 0.5 * _chi2_ppf(0.975, 2 * det + 2) / expo
+        lo_ci = 0.5 * float(chi2.ppf(0.025, 2 * det)) / expo if det else 0.0
+        hi_ci = 0.5 * float(chi2.ppf(0.975, 2 * det + 2)) / expo
         print(f"{n_u} undetected: {int(det)} first detections over {expo:.0f} searcher-target s: "
               f"k = {k:.3e} /s (95 % CI {lo_ci:.3e}-{hi_ci:.3e})")  # fmt: skip
     if models:
@@ -178,12 +184,6 @@ def main(argv: list[str] | None = None) -> int:
             print(f"last target, four free searchers: P(not found in {t:.0f} s) = "
                   f"{math.exp(-4.0 * k1 * t):.3f}")  # fmt: skip
     return 0
-
-
-def _chi2_ppf(q: float, dof: float) -> float:
-    from scipy.stats import chi2
-
-    return float(chi2.ppf(q, dof))
 
 
 if __name__ == "__main__":

@@ -713,8 +713,6 @@ class Mission:
     ) -> FloatArray:
         rho = self.cfg.rho_star_m
         if est is None or phase not in (Phase.HERDING, Phase.PARKED) or target is None:
-            if est is not None and target is None:
-                pass
             return np.asarray(rho * self._dirs, dtype=np.float64)
         disp = self._spot_of[target] - est[0]
         alpha = herding_alpha(disp, self.cfg.herd_alpha_max, self.cfg.herd_saturation_m)
@@ -753,9 +751,15 @@ class Mission:
         j = int(msg["target"])
         src = int(msg["src"])
         heard = self._lead.get(i)
-        if heard is not None and heard.target == j and src in heard.members:
-            if not msg.get("report"):  # a report is from a searcher no longer in the team
-                heard.heard_s[src] = t_s  # any other message shows it is still in the team
+        if (
+            heard is not None
+            and heard.target == j
+            and src in heard.members
+            and not msg.get("report")
+        ):
+            # Any message of a member but a report (sent by a searcher no longer in the team)
+            # shows it is still in the team.
+            heard.heard_s[src] = t_s
         if kind in ("info", "track"):
             self._store(i, j, msg["pos"], msg["vel"], float(msg["t_obs"]))
         if msg.get("report") and (heard is None or heard.target != j):

@@ -131,14 +131,16 @@ def test_fast_searcher_passes_a_target_within_detection_range(miss: float) -> No
 
 
 def pass_at_2_5_m(avoid: Avoidance) -> float:
-    """A searcher at 18 m/s on a course missing a hovering target by 2.5 m: the closest
-    centre distance [m] over 12 s."""
-    target = np.array([80.0, 0.0, 10.0])
-    pos = np.array([[0.0, 2.5, 10.0], target])
-    vel = np.array([[18.0, 0, 0], [0.0, 0, 0]])
-    goal = np.array([[200.0, 2.5, 10.0], target])
-    _, min_pair, _ = fly(avoid, pos, vel, goal, 12.0, np.zeros((0, 4)))
-    return float(min_pair)
+    """A searcher (0) at 18 m/s on a course missing a hovering target (1) by 2.5 m: their
+    closest centre distance [m] over 12 s. A third vehicle, if ``avoid`` has one, hovers far
+    off the course."""
+    pos = np.array([[0.0, 2.5, 10.0], [80.0, 0.0, 10.0], [80.0, 150.0, 10.0]])[: avoid.n]
+    vel = np.zeros_like(pos)
+    vel[0] = [18.0, 0.0, 0.0]
+    goal = pos.copy()
+    goal[0] = [200.0, 2.5, 10.0]
+    traj, _, _ = fly(avoid, pos, vel, goal, 12.0, np.zeros((0, 4)))
+    return float(np.linalg.norm(traj[:, 0] - traj[:, 1], axis=1).min())
 
 
 def test_pass_gate_off_keeps_the_searcher_outside() -> None:
@@ -165,25 +167,15 @@ def test_a_vehicle_not_allowed_to_pass_is_braked_on_a_miss_course() -> None:
 
 @pytest.mark.parametrize("served", [False, True])
 def test_passing_is_set_per_pair(served: bool) -> None:
-    # Per pair: the searcher may pass target 1 but not target 2 (one another team serves).
-    # Passing target 2 on the 2.5 m miss course it is held off beyond 3 m; passing target 1,
-    # the same course brings it within the detection radius.
+    # Per pair: the searcher may pass one of the two targets but not the other (one another
+    # team serves). Passing the served one on the 2.5 m miss course it is held off beyond 3 m;
+    # passing the other, the same course brings it within the detection radius.
     coop = np.array([True, False, False])
     avoid = make(3, np.zeros((0, 4)), cooperative=coop)
     may = np.ones((3, 3), dtype=bool)
-    may[0, 2] = False
+    may[0, 1 if served else 2] = False  # target 1 is on the course, target 2 far off it
     avoid.set_passing(may)
-    on, off = (2, 1) if served else (1, 2)
-    pos = np.zeros((3, 3))
-    pos[0] = [0.0, 2.5, 10.0]
-    pos[on] = [80.0, 0.0, 10.0]
-    pos[off] = [80.0, 150.0, 10.0]  # far off the course
-    vel = np.zeros((3, 3))
-    vel[0] = [18.0, 0.0, 0.0]
-    goal = pos.copy()
-    goal[0] = [200.0, 2.5, 10.0]
-    traj, _, _ = fly(avoid, pos, vel, goal, 12.0, np.zeros((0, 4)))
-    closest = float(np.linalg.norm(traj[:, 0] - traj[:, on], axis=1).min())
+    closest = pass_at_2_5_m(avoid)
     assert (closest > 3.0) if served else (0.6 < closest < 3.0)
 
 

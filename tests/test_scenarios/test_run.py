@@ -103,7 +103,8 @@ def test_herding_next_to_the_spot_over_a_100_ms_link(tmp_path: Path) -> None:
     """The paper scenario at seed 0, 100 ms each way: with the slots about the moving target to
     the end, the formation rang next to the spot (one member 2.4-4.6 m from its target, period
     3 s) and target 1, captured at 90.6 s, was not herded in 900 s. Within 2 m of its spot the
-    team stands still about the spot (``MissionConfig.cage_radius_m``): herded at 260.2 s."""
+    team stands still about the spot (``MissionConfig.cage_radius_m``): herded at 260.2 s
+    (at ``c41c6db``)."""
     scn = load(builtin("paper-table4"),
                overrides=["link.latency_s=0.1", "timing.duration_s=280"])  # fmt: skip
     summary = run(scn, out_dir=tmp_path)
