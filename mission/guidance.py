@@ -48,14 +48,16 @@ vehicle's centre), rho0 = 1.2 m fixed, k_rep = 30, n = 2, unsaturated distance f
   Safety does not rest on the APF magnitude; the braking constraints carry it.
 - Before the constraints the command is slew-limited (``command_accel_mps2``) from the last command
   of a vehicle already under avoidance (from its measured velocity on its first tick), so that APF
-  swings become ramps the autopilot can follow. The braking constraints are not slew-limited.
+  swings become ramps the autopilot can follow; the horizontal change (made by the tilt) and the
+  vertical change (made by the thrust) each on its own. The braking constraints are not
+  slew-limited.
 - Braking before turning (``brake_priority``): after the projections, the part of the command's
-  deviation from the measured velocity that is tangential to an obstacle is capped at
-  sqrt(1 - s^2)/s times its braking part, s = a_req/a_max the share of the acceleration the
-  measured closing speed needs (a_req = w^2 / (2 (rho - w tau))); a tilt-limited autopilot
-  then spends its tilt on braking, not on turning. Pure projections follow (at most
-  ``final_passes``, until nothing moves), then one over the fixed obstacles alone: buildings,
-  ground and walls hold even where a pair constraint pushes the other way.
+  horizontal deviation from the measured velocity that is tangential to an obstacle (the horizontal
+  normal) is capped at sqrt(1 - s^2)/s times its braking part, s = a_req/a_max the share of the
+  acceleration the measured closing speed needs (a_req = w^2 / (2 (rho - w tau))); a tilt-limited
+  autopilot then spends its tilt on braking, not on turning. Pure projections follow (at most
+  ``final_passes``, until nothing moves), then one over the fixed obstacles alone: buildings, ground
+  and walls hold even where a pair constraint pushes the other way.
 - A vehicle is under avoidance (lead-time setpoint on the braked command) as soon as its
   goal-seeking command before the slew limit would break a braking bound: given its raw goal, an
   autopilot accelerates at full tilt while the slew-limited command, close to the measured
@@ -142,7 +144,8 @@ class AvoidanceParams:
     command_accel_mps2 : float or None
         Slew limit of the command before the braking constraints ("safe") [m/s^2]: the APF's
         swings become ramps the autopilot can follow (a vertical step asks for more than g and
-        the thrust drops to 0, taking the horizontal control with it). The braking constraints
+        the thrust drops to 0, taking the horizontal control with it). It bounds the horizontal
+        change (tilt) and the vertical change (thrust) each on its own. The braking constraints
         are applied after it and are not limited. None: no limit.
     sidestep_gain : float
         Sideways velocity added per m/s of closing speed a braking constraint removes, to the
@@ -479,8 +482,16 @@ class Avoidance:
         if self.safe and prm.command_accel_mps2 is not None:
             # Slew limit on the goal-seeking part of the command: from the last command of a
             # vehicle already under avoidance, from its measured velocity on the first tick.
+            # The horizontal part (the tilt's) and the vertical part (the thrust's) each have the
+            # budget: with one budget shared, a turn took nearly all of it, and what pair rows
+            # pushed down tick after tick was never slewed back (a searcher reversing next to a
+            # building sank from 19.6 to 5 m at up to 6.5 m/s and hit it, seed 71).
             prev = np.where(self.last_active[:, None], self._last_cmd, v)
-            v_cmd = prev + _clip_speed(v_cmd - prev, np.full(n, prm.command_accel_mps2 * self.dt_s))
+            budget = prm.command_accel_mps2 * self.dt_s
+            change = v_cmd - prev
+            change[:, :2] = _clip_speed(change[:, :2], np.full(n, budget))
+            change[:, 2] = np.clip(change[:, 2], -budget, budget)
+            v_cmd = prev + change
 
         binding = np.zeros(veh.shape, dtype=bool)
         would_bind = np.zeros(n, dtype=bool)
@@ -748,20 +759,30 @@ def _brake_pass(
 ) -> None:
     """Braking before turning, in place on ``v_cmd`` (rows as in :func:`_project_pass`).
 
-    Per vehicle and row in order: with ``dev = v_cmd - v`` and its normal part
-    ``dn = toward . dev``, a braking deviation (``dn < 0``) caps the tangential part of ``dev``
+    Per vehicle and row in order, in the horizontal plane (the vertical part of the command is
+    left as it is): with ``dev`` the horizontal part of ``v_cmd - v``, ``t`` the row's horizontal
+    normal (unit; rows with a vertical normal are skipped) and ``dn = t . dev``, a braking
+    deviation (``dn < 0``) caps the tangential part of ``dev``
     at ``max(-dn x ratio, sqrt(free_mps^2 - dn^2))`` (the second term, with ``free_mps``
     given, lets the whole deviation reach ``free_mps``, below the autopilot's saturation).
     Rows that leave the command as it is are skipped; the vehicles advance together from one
     capped row to the next.
     """
+    # Horizontal plane only: the tilt makes the horizontal acceleration, the thrust the vertical
+    # one (a vertical deviation costs no tilt). Rows with a vertical normal have nothing to cap.
+    horiz = toward[:, :2]
+    h_norm = np.linalg.norm(horiz, axis=1)
+    flat = np.zeros_like(horiz)
+    flat_ok = h_norm > 1e-9
+    flat[flat_ok] = horiz[flat_ok] / h_norm[flat_ok, None]
+    rows = rows[flat_ok[rows]]
     who = veh[rows]
     ahead = np.arange(rows.size)
     stop = np.empty(v_cmd.shape[0], dtype=np.intp)
     while ahead.size:
         r, w = rows[ahead], who[ahead]
-        t = toward[r]
-        dev = v_cmd[w] - v[w]
+        t = flat[r]
+        dev = v_cmd[w, :2] - v[w, :2]
         dn = np.einsum("ij,ij->i", t, dev)
         normal = dn[:, None] * t
         tangential = dev - normal
@@ -774,7 +795,7 @@ def _brake_pass(
             break
         hits = _first_per_vehicle(hits, w)
         scale = t_cap[hits] / np.maximum(t_norm[hits], 1e-12)
-        v_cmd[w[hits]] = v[w[hits]] + normal[hits] + tangential[hits] * scale[:, None]
+        v_cmd[w[hits], :2] = v[w[hits], :2] + normal[hits] + tangential[hits] * scale[:, None]
         stop.fill(rows.size)
         stop[w[hits]] = ahead[hits]
         ahead = ahead[ahead > stop[w]]

@@ -580,3 +580,44 @@ def test_four_team_mates_converging_on_their_slots_can_turn() -> None:
                 settled_s = t_s
     assert settled_s is not None and settled_s < 16.0, f"settled at {settled_s} s"
     assert min_pair > 2.0, f"closest pair {min_pair:.2f} m"
+
+
+def test_a_vehicle_braking_in_a_turn_keeps_climbing_back() -> None:
+    """Seed 71 of the paper scenario: a searcher at the end of a leg, 15 m/s west and 25 m from a
+    building, turns toward its next leg (north-east and 6 m up) while it brakes. Its command had
+    sunk with the vehicle: the turn took the whole slew budget, so the vertical got 0.02 of its
+    0.28 m/s per tick, and braking before turning held the vertical deviation at zero as if it
+    cost tilt. The vehicle sank from 19.6 m to 5 m (less thrust, less horizontal braking) and
+    hit the building. The vertical part of the command now slews on its own budget toward the
+    goal and braking leaves it alone."""
+    building = np.array([[50.0, 100.0, 30.0, 6.0]])
+    avoid = make(1, building)
+    pos = np.array([[80.0, 92.0, 18.0]])
+    vel = np.array([[-15.0, 1.0, -2.0]])  # above its braking curve, sinking
+    goal = np.array([[103.0, 175.0, 25.4]])
+    v_des = np.array([[3.9, 17.5, 1.1]])
+    r = pos[0, :2] - building[0, :2]
+    toward = np.append(-r / np.linalg.norm(r), 0.0)
+    clearance = np.linalg.norm(r) - 6.0 - 0.3 - avoid.params.building_margin_m
+    allowed = float(allowed_closing_speed(clearance, avoid.decel_mps2, avoid.tau_s))
+    assert float(vel[0] @ toward) > allowed + 2.0  # the case: it must brake hard
+    _, vel_sp = avoid(pos, vel, goal, v_des)
+    step = avoid.params.command_accel_mps2 * DT_MISSION
+    assert vel_sp[0, 2] == pytest.approx(vel[0, 2] + step, abs=1e-4)  # FCL: ~1e-5 relative
+    assert float(vel_sp[0] @ toward) <= allowed + 1e-3  # and still brakes to its curve
+
+
+def test_braking_before_turning_caps_only_the_horizontal_deviation() -> None:
+    """The tangential cap acts in the horizontal plane: a vertical deviation costs no tilt."""
+    from mission.guidance import _brake_pass
+
+    toward = np.array([[-0.9, 0.44, 0.0], [0.0, 0.0, -1.0]])
+    toward[0] /= np.linalg.norm(toward[0])
+    v = np.array([[-12.0, 1.0, 0.0]])
+    v_cmd = np.array([[-10.0, 3.0, -1.0]])
+    _brake_pass(v_cmd, v, np.array([0, 1]), np.array([0, 0]), toward, np.zeros(2))
+    dev = v_cmd[0, :2] - v[0, :2]
+    normal = toward[0, :2]
+    assert v_cmd[0, 2] == -1.0  # the vertical deviation stays
+    assert dev @ normal == pytest.approx(np.array([2.0, 2.0]) @ normal)  # so does the braking
+    assert np.linalg.norm(dev - (dev @ normal) * normal) == pytest.approx(0.0, abs=1e-12)
