@@ -68,11 +68,14 @@ def test_wandering_target_is_captured_within_two_minutes_of_the_team(tmp_path: P
 def test_capture_over_a_delayed_link_needs_the_telemetry_lead(
     tmp_path: Path, lead: float | None
 ) -> None:
-    """50 ms each way on every MAVLink packet: the slots come from target telemetry 50 ms old
-    and the setpoints reach the members 50 ms later. Deciding on states predicted by both
-    delays (the default lead, 2 x 50 ms) the team captures the fleeing wanderer; on the raw
-    telemetry one member rings 1-2.5 m about its slot and there is no capture in 60 s."""
-    sets = ["link.latency_s=0.05", "timing.duration_s=60"]
+    """100 ms each way on every MAVLink packet: the slots come from target telemetry 100 ms old
+    and the setpoints reach the members 100 ms later. Deciding on states predicted by both
+    delays (the default lead, 2 x 100 ms) the team captures the fleeing wanderer (28.2 s at
+    this seed); on the raw telemetry the members ring about their slots (radius error 0.53 m
+    at 60 s) and there is no capture in 60 s. At 50 ms the raw telemetry failed too until the
+    slew limit gave the vertical its own budget; it now captures at 11.2 s, 9.4 s with the
+    lead."""
+    sets = ["link.latency_s=0.1", "timing.duration_s=60"]
     if lead is not None:
         sets.append(f"link.telemetry_lead_s={lead}")
     scn = load(DATA / "encircle-wanderer.toml", overrides=sets)
@@ -80,7 +83,7 @@ def test_capture_over_a_delayed_link_needs_the_telemetry_lead(
     assert summary["collisions"] == 0
     (t,) = summary["targets"]
     if lead is None:
-        assert t["captured_s"] is not None and t["captured_s"] < 30.0, t
+        assert t["captured_s"] is not None and t["captured_s"] < 40.0, t
     else:
         assert t["captured_s"] is None, t
 
@@ -89,7 +92,7 @@ def test_capture_of_a_fleeing_target_over_a_100_ms_link(tmp_path: Path) -> None:
     """100 ms each way: the loop member -> target -> member holds four link delays, and with
     the approach gain of 0.7/s one member and the target rang 2-5.5 m apart (no capture in
     90 s at seeds 0-3). Over the delayed link the gain is lowered to 0.04 / 0.1 s = 0.4/s
-    (``MissionConfig.approach_gain_latency``): captured at 12.5 s at this seed."""
+    (``MissionConfig.approach_gain_latency``): captured at 28.2 s at this seed."""
     scn = load(DATA / "encircle-wanderer.toml",
                overrides=["link.latency_s=0.1", "timing.duration_s=45"])  # fmt: skip
     summary = run(scn, out_dir=tmp_path)
