@@ -589,7 +589,8 @@ def test_a_vehicle_braking_in_a_turn_keeps_climbing_back() -> None:
     0.28 m/s per tick, and braking before turning held the vertical deviation at zero as if it
     cost tilt. The vehicle sank from 19.6 m to 5 m (less thrust, less horizontal braking) and
     hit the building. The vertical part of the command now slews on its own budget toward the
-    goal and braking leaves it alone."""
+    goal ((1 - brake_fraction) g: braking the climb or the sink may not take the thrust the
+    horizontal braking needs) and braking before turning leaves it alone."""
     building = np.array([[50.0, 100.0, 30.0, 6.0]])
     avoid = make(1, building)
     pos = np.array([[80.0, 92.0, 18.0]])
@@ -602,7 +603,8 @@ def test_a_vehicle_braking_in_a_turn_keeps_climbing_back() -> None:
     allowed = float(allowed_closing_speed(clearance, avoid.decel_mps2, avoid.tau_s))
     assert float(vel[0] @ toward) > allowed + 2.0  # the case: it must brake hard
     _, vel_sp = avoid(pos, vel, goal, v_des)
-    step = avoid.params.command_accel_mps2 * DT_MISSION
+    step = avoid.command_accel_z_mps2 * DT_MISSION  # (1 - brake_fraction) g per second
+    assert step == pytest.approx(0.3 * 9.81 * DT_MISSION)
     assert vel_sp[0, 2] == pytest.approx(vel[0, 2] + step, abs=1e-4)  # FCL: ~1e-5 relative
     assert float(vel_sp[0] @ toward) <= allowed + 1e-3  # and still brakes to its curve
 
