@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 from mission.collision import CollisionWorld, cylinder_clearance
-from mission.guidance import Avoidance, AvoidanceParams, allowed_closing_speed, stopping_distance
+from mission.guidance import (
+    MAX_ACCEL_MPS2,
+    Avoidance,
+    AvoidanceParams,
+    allowed_closing_speed,
+    stopping_distance,
+)
 
 A_MAX = 9.81 * np.tan(np.deg2rad(30.0))
 DT_MISSION = 0.05
@@ -623,3 +629,61 @@ def test_braking_before_turning_caps_only_the_horizontal_deviation() -> None:
     assert v_cmd[0, 2] == -1.0  # the vertical deviation stays
     assert dev @ normal == pytest.approx(np.array([2.0, 2.0]) @ normal)  # so does the braking
     assert np.linalg.norm(dev - (dev @ normal) * normal) == pytest.approx(0.0, abs=1e-12)
+
+
+def fly_quadrotor(
+    command_accel_z_mps2: float | None,
+    pos: tuple[float, float, float],
+    vel: tuple[float, float, float],
+    goals: list[tuple[float, float, float]],
+    cylinders: np.ndarray,
+    seconds: float,
+) -> float:
+    """One searcher on coverage legs (18 m/s toward the goal, the next goal once it crosses the
+    plane through the goal normal to the leg) behind the project's fuzzy autopilot and the
+    quadrotor model (numpy reference, 100 Hz), guided at 20 Hz; its minimum centre-to-surface
+    distance to the buildings [m]."""
+    from bridge.autopilot import Autopilot
+    from bridge.dynamics import TABLE_I, NumpyFleet
+    from bridge.setpoints import SetpointTable
+
+    x0 = np.zeros((1, 12))
+    x0[0, 0:3], x0[0, 3:6] = pos, vel
+    fleet = NumpyFleet(1, TABLE_I, x0, DT_PHYS)
+    autopilot = Autopilot(fleet.params, 18.0)
+    table = SetpointTable(1, x0[:, 0:3], [0.0])
+    radius = np.full(1, 0.3)
+    params = AvoidanceParams(command_accel_z_mps2=command_accel_z_mps2)
+    world = CollisionWorld(cylinders, radius)
+    avoid = Avoidance(world, params, np.full(1, 18.0), radius, DT_MISSION)
+    x, leg, start, closest = fleet.states, 0, np.array(pos), np.inf
+    for _ in range(round(seconds / DT_MISSION)):
+        goal = np.array(goals[leg])
+        if leg + 1 < len(goals) and (goal - x[0, 0:3]) @ (goal - start) <= 0.0:
+            leg, start, goal = leg + 1, goal, np.array(goals[leg + 1])
+        to_goal = goal - x[0, 0:3]
+        v_des = 18.0 * to_goal / np.linalg.norm(to_goal)
+        pos_sp, vel_sp = avoid(x[:, 0:3], x[:, 3:6], goal[None], v_des[None])
+        table.set(0, pos=pos_sp[0], vel=vel_sp[0])
+        for _ in range(round(DT_MISSION / DT_PHYS)):
+            x = fleet.step(autopilot.compute(x, table))
+            closest = min(closest, float(cylinder_clearance(x[:, 0:3], cylinders).min()))
+    return closest
+
+
+@pytest.mark.parametrize(
+    ("pos", "vel"),
+    [((99.28, 109.49, 9.78), (10.11, 4.5, -3.89)), ((104.65, 112.43, 8.58), (11.14, 7.33, -0.92))],
+)
+def test_braking_a_climb_leaves_the_thrust_for_braking_sideways(
+    pos: tuple[float, float, float], vel: tuple[float, float, float]
+) -> None:
+    """Seed 3 of the paper scenario (states at 6.05 s and 6.55 s): a searcher sent to a coverage
+    goal 3 m from a 4 m building and 22 m up climbs at up to 12 m/s toward it. With the vertical
+    command slewed at g tan 30 deg it braked the climb at 5.7 m/s^2, its thrust fell to 0.4 g
+    and left 1.6 m/s^2 of horizontal braking: it hit the building (1.6 m / 1.5 m deep here,
+    1.2 m in the full run). At (1 - brake_fraction) g the planned braking stays available."""
+    building = np.array([[140.0, 140.0, 35.0, 4.0]])
+    goals = [(133.0, 139.0, 31.25), (79.0, 91.0, 13.75)]
+    assert fly_quadrotor(MAX_ACCEL_MPS2, pos, vel, goals, building, 8.0) < 0.0
+    assert fly_quadrotor(None, pos, vel, goals, building, 8.0) > 1.5
