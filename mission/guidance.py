@@ -49,8 +49,8 @@ vehicle's centre), rho0 = 1.2 m fixed, k_rep = 30, n = 2, unsaturated distance f
 - Before the constraints the command is slew-limited (``command_accel_mps2``) from the last command
   of a vehicle already under avoidance (from its measured velocity on its first tick), so that APF
   swings become ramps the autopilot can follow; the horizontal change (made by the tilt) and the
-  vertical change (made by the thrust, at most (1 - brake_fraction) g so that the tilt keeps
-  the planned braking) each on its own. The braking constraints are not
+  vertical change (made by the thrust; downward at most (1 - brake_fraction) g, so that the
+  thrust left keeps the planned horizontal braking) each on its own. The braking constraints are not
   slew-limited.
 - Braking before turning (``brake_priority``): after the projections, the part of the command's
   horizontal deviation from the measured velocity that is tangential to an obstacle (the horizontal
@@ -150,13 +150,14 @@ class AvoidanceParams:
         ``command_accel_z_mps2``. The braking constraints are applied after it and are not
         limited. None: no limit (on either).
     command_accel_z_mps2 : float or None
-        Slew limit of the command's vertical part ("safe") [m/s^2]; None: ``(1 -
-        brake_fraction) g`` (2.94 m/s^2). A vertical acceleration of a takes the thrust to
-        ``m (g + a) / cos(tilt)``, and at the tilt limit the horizontal acceleration is
-        ``(g + a) tan(tilt)``: with a >= -(1 - brake_fraction) g the horizontal braking the
-        braking curve plans with (``brake_fraction`` x g tan 30 deg) stays available. At
-        g tan 30 deg a searcher climbing at 11.8 m/s toward a building braked the climb so hard
-        that it had 1.6 m/s^2 left for the building and hit it (seed 3 of the paper scenario).
+        Slew limit of the command's vertical part downward ("safe") [m/s^2]; upward it is
+        ``command_accel_mps2``. None: ``(1 - brake_fraction) g`` (2.94 m/s^2). A vertical
+        acceleration a takes the thrust to ``m (g + a) / cos(tilt)``, and at the tilt limit
+        the horizontal acceleration is ``(g + a) tan(tilt)``: with a >= -(1 - brake_fraction) g
+        the horizontal braking the braking curve plans with (``brake_fraction`` x g tan 30 deg)
+        stays available, and more thrust only adds to it. At g tan 30 deg downward a searcher
+        climbing at 11.8 m/s toward a building braked the climb so hard that it had 1.6 m/s^2
+        left for the building and hit it (seed 3 of the paper scenario).
     sidestep_gain : float
         Sideways velocity added per m/s of closing speed a braking constraint removes, to the
         right of the obstacle (horizontal; "safe") [-]. 0: pure projection.
@@ -504,10 +505,10 @@ class Avoidance:
             # building sank from 19.6 to 5 m at up to 6.5 m/s and hit it, seed 71).
             prev = np.where(self.last_active[:, None], self._last_cmd, v)
             budget = prm.command_accel_mps2 * self.dt_s
-            budget_z = self.command_accel_z_mps2 * self.dt_s
+            down = self.command_accel_z_mps2 * self.dt_s  # less thrust: less horizontal braking
             change = v_cmd - prev
             change[:, :2] = _clip_speed(change[:, :2], np.full(n, budget))
-            change[:, 2] = np.clip(change[:, 2], -budget_z, budget_z)
+            change[:, 2] = np.clip(change[:, 2], -down, budget)
             v_cmd = prev + change
 
         binding = np.zeros(veh.shape, dtype=bool)

@@ -595,8 +595,7 @@ def test_a_vehicle_braking_in_a_turn_keeps_climbing_back() -> None:
     0.28 m/s per tick, and braking before turning held the vertical deviation at zero as if it
     cost tilt. The vehicle sank from 19.6 m to 5 m (less thrust, less horizontal braking) and
     hit the building. The vertical part of the command now slews on its own budget toward the
-    goal ((1 - brake_fraction) g: braking the climb or the sink may not take the thrust the
-    horizontal braking needs) and braking before turning leaves it alone."""
+    goal and braking before turning leaves it alone."""
     building = np.array([[50.0, 100.0, 30.0, 6.0]])
     avoid = make(1, building)
     pos = np.array([[80.0, 92.0, 18.0]])
@@ -609,8 +608,7 @@ def test_a_vehicle_braking_in_a_turn_keeps_climbing_back() -> None:
     allowed = float(allowed_closing_speed(clearance, avoid.decel_mps2, avoid.tau_s))
     assert float(vel[0] @ toward) > allowed + 2.0  # the case: it must brake hard
     _, vel_sp = avoid(pos, vel, goal, v_des)
-    step = avoid.command_accel_z_mps2 * DT_MISSION  # (1 - brake_fraction) g per second
-    assert step == pytest.approx(0.3 * 9.81 * DT_MISSION)
+    step = avoid.params.command_accel_mps2 * DT_MISSION  # upward: the full budget
     assert vel_sp[0, 2] == pytest.approx(vel[0, 2] + step, abs=1e-4)  # FCL: ~1e-5 relative
     assert float(vel_sp[0] @ toward) <= allowed + 1e-3  # and still brakes to its curve
 
@@ -682,7 +680,8 @@ def test_braking_a_climb_leaves_the_thrust_for_braking_sideways(
     goal 3 m from a 4 m building and 22 m up climbs at up to 12 m/s toward it. With the vertical
     command slewed at g tan 30 deg it braked the climb at 5.7 m/s^2, its thrust fell to 0.4 g
     and left 1.6 m/s^2 of horizontal braking: it hit the building (1.6 m / 1.5 m deep here,
-    1.2 m in the full run). At (1 - brake_fraction) g the planned braking stays available."""
+    1.2 m in the full run). Slewed down at most (1 - brake_fraction) g, the thrust left keeps
+    the planned horizontal braking."""
     building = np.array([[140.0, 140.0, 35.0, 4.0]])
     goals = [(133.0, 139.0, 31.25), (79.0, 91.0, 13.75)]
     assert fly_quadrotor(MAX_ACCEL_MPS2, pos, vel, goals, building, 8.0) < 0.0
