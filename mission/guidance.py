@@ -48,17 +48,14 @@ vehicle's centre), rho0 = 1.2 m fixed, k_rep = 30, n = 2, unsaturated distance f
   Safety does not rest on the APF magnitude; the braking constraints carry it.
 - Before the constraints the command is slew-limited (``command_accel_mps2``) from the last command
   of a vehicle already under avoidance (from its measured velocity on its first tick), so that APF
-  swings become ramps the autopilot can follow; the horizontal change (made by the tilt) and the
-  vertical change (made by the thrust; downward at most (1 - brake_fraction) g, so that the
-  thrust left keeps the planned horizontal braking) each on its own. The braking constraints are not
-  slew-limited.
+  swings become ramps the autopilot can follow. The braking constraints are not slew-limited.
 - Braking before turning (``brake_priority``): after the projections, the part of the command's
-  horizontal deviation from the measured velocity that is tangential to an obstacle (the horizontal
-  normal) is capped at sqrt(1 - s^2)/s times its braking part, s = a_req/a_max the share of the
-  acceleration the measured closing speed needs (a_req = w^2 / (2 (rho - w tau))); a tilt-limited
-  autopilot then spends its tilt on braking, not on turning. Pure projections follow (at most
-  ``final_passes``, until nothing moves), then one over the fixed obstacles alone: buildings, ground
-  and walls hold even where a pair constraint pushes the other way.
+  deviation from the measured velocity that is tangential to an obstacle is capped at
+  sqrt(1 - s^2)/s times its braking part, s = a_req/a_max the share of the acceleration the
+  measured closing speed needs (a_req = w^2 / (2 (rho - w tau))); a tilt-limited autopilot
+  then spends its tilt on braking, not on turning. Pure projections follow (at most
+  ``final_passes``, until nothing moves), then one over the fixed obstacles alone: buildings,
+  ground and walls hold even where a pair constraint pushes the other way.
 - A vehicle is under avoidance (lead-time setpoint on the braked command) as soon as its
   goal-seeking command before the slew limit would break a braking bound: given its raw goal, an
   autopilot accelerates at full tilt while the slew-limited command, close to the measured
@@ -145,19 +142,8 @@ class AvoidanceParams:
     command_accel_mps2 : float or None
         Slew limit of the command before the braking constraints ("safe") [m/s^2]: the APF's
         swings become ramps the autopilot can follow (a vertical step asks for more than g and
-        the thrust drops to 0, taking the horizontal control with it). It bounds the horizontal
-        change (made by the tilt); the vertical change (made by the thrust) has its own bound,
-        ``command_accel_z_mps2``. The braking constraints are applied after it and are not
-        limited. None: no limit (on either).
-    command_accel_z_mps2 : float or None
-        Slew limit of the command's vertical part downward ("safe") [m/s^2]; upward it is
-        ``command_accel_mps2``. None: ``(1 - brake_fraction) g`` (2.94 m/s^2). A vertical
-        acceleration a takes the thrust to ``m (g + a) / cos(tilt)``, and at the tilt limit
-        the horizontal acceleration is ``(g + a) tan(tilt)``: with a >= -(1 - brake_fraction) g
-        the horizontal braking the braking curve plans with (``brake_fraction`` x g tan 30 deg)
-        stays available, and more thrust only adds to it. At g tan 30 deg downward a searcher
-        climbing at 11.8 m/s toward a building braked the climb so hard that it had 1.6 m/s^2
-        left for the building and hit it (seed 3 of the paper scenario).
+        the thrust drops to 0, taking the horizontal control with it). The braking constraints
+        are applied after it and are not limited. None: no limit.
     sidestep_gain : float
         Sideways velocity added per m/s of closing speed a braking constraint removes, to the
         right of the obstacle (horizontal; "safe") [-]. 0: pure projection.
@@ -222,7 +208,6 @@ class AvoidanceParams:
     repulsion_speed_fraction: float | None = 0.5
     repulsion_attraction_ratio: float | None = 1.0
     command_accel_mps2: float | None = MAX_ACCEL_MPS2
-    command_accel_z_mps2: float | None = None
     sidestep_gain: float = 0.5
     ground_z_m: float | None = 0.0
     brake_priority: bool = True
@@ -321,11 +306,6 @@ class Avoidance:
         self.safe = params.mode == "safe"
         self.tau_s = params.response_time_s + self.dt_s
         self.decel_mps2 = params.brake_fraction * params.max_accel_mps2
-        self.command_accel_z_mps2 = (
-            (1.0 - params.brake_fraction) * G_MPS2
-            if params.command_accel_z_mps2 is None
-            else params.command_accel_z_mps2
-        )
         self.lead_time_s = self.dt_s if params.lead_time_s is None else params.lead_time_s
         self.margin_m = params.margin_m if self.safe else 0.0
         self.offset_building = (
@@ -499,17 +479,8 @@ class Avoidance:
         if self.safe and prm.command_accel_mps2 is not None:
             # Slew limit on the goal-seeking part of the command: from the last command of a
             # vehicle already under avoidance, from its measured velocity on the first tick.
-            # The horizontal part (the tilt's) and the vertical part (the thrust's) each have the
-            # budget: with one budget shared, a turn took nearly all of it, and what pair rows
-            # pushed down tick after tick was never slewed back (a searcher reversing next to a
-            # building sank from 19.6 to 5 m at up to 6.5 m/s and hit it, seed 71).
             prev = np.where(self.last_active[:, None], self._last_cmd, v)
-            budget = prm.command_accel_mps2 * self.dt_s
-            down = self.command_accel_z_mps2 * self.dt_s  # less thrust: less horizontal braking
-            change = v_cmd - prev
-            change[:, :2] = _clip_speed(change[:, :2], np.full(n, budget))
-            change[:, 2] = np.clip(change[:, 2], -down, budget)
-            v_cmd = prev + change
+            v_cmd = prev + _clip_speed(v_cmd - prev, np.full(n, prm.command_accel_mps2 * self.dt_s))
 
         binding = np.zeros(veh.shape, dtype=bool)
         would_bind = np.zeros(n, dtype=bool)
@@ -777,30 +748,20 @@ def _brake_pass(
 ) -> None:
     """Braking before turning, in place on ``v_cmd`` (rows as in :func:`_project_pass`).
 
-    Per vehicle and row in order, in the horizontal plane (the vertical part of the command is
-    left as it is): with ``dev`` the horizontal part of ``v_cmd - v``, ``t`` the row's horizontal
-    normal (unit; rows with a vertical normal are skipped) and ``dn = t . dev``, a braking
-    deviation (``dn < 0``) caps the tangential part of ``dev``
+    Per vehicle and row in order: with ``dev = v_cmd - v`` and its normal part
+    ``dn = toward . dev``, a braking deviation (``dn < 0``) caps the tangential part of ``dev``
     at ``max(-dn x ratio, sqrt(free_mps^2 - dn^2))`` (the second term, with ``free_mps``
     given, lets the whole deviation reach ``free_mps``, below the autopilot's saturation).
     Rows that leave the command as it is are skipped; the vehicles advance together from one
     capped row to the next.
     """
-    # Horizontal plane only: the tilt makes the horizontal acceleration, the thrust the vertical
-    # one (a vertical deviation costs no tilt). Rows with a vertical normal have nothing to cap.
-    horiz = toward[:, :2]
-    h_norm = np.linalg.norm(horiz, axis=1)
-    flat = np.zeros_like(horiz)
-    flat_ok = h_norm > 1e-9
-    flat[flat_ok] = horiz[flat_ok] / h_norm[flat_ok, None]
-    rows = rows[flat_ok[rows]]
     who = veh[rows]
     ahead = np.arange(rows.size)
     stop = np.empty(v_cmd.shape[0], dtype=np.intp)
     while ahead.size:
         r, w = rows[ahead], who[ahead]
-        t = flat[r]
-        dev = v_cmd[w, :2] - v[w, :2]
+        t = toward[r]
+        dev = v_cmd[w] - v[w]
         dn = np.einsum("ij,ij->i", t, dev)
         normal = dn[:, None] * t
         tangential = dev - normal
@@ -813,7 +774,7 @@ def _brake_pass(
             break
         hits = _first_per_vehicle(hits, w)
         scale = t_cap[hits] / np.maximum(t_norm[hits], 1e-12)
-        v_cmd[w[hits], :2] = v[w[hits], :2] + normal[hits] + tangential[hits] * scale[:, None]
+        v_cmd[w[hits]] = v[w[hits]] + normal[hits] + tangential[hits] * scale[:, None]
         stop.fill(rows.size)
         stop[w[hits]] = ahead[hits]
         ahead = ahead[ahead > stop[w]]

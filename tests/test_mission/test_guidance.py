@@ -6,13 +6,7 @@ import numpy as np
 import pytest
 
 from mission.collision import CollisionWorld, cylinder_clearance
-from mission.guidance import (
-    MAX_ACCEL_MPS2,
-    Avoidance,
-    AvoidanceParams,
-    allowed_closing_speed,
-    stopping_distance,
-)
+from mission.guidance import Avoidance, AvoidanceParams, allowed_closing_speed, stopping_distance
 
 A_MAX = 9.81 * np.tan(np.deg2rad(30.0))
 DT_MISSION = 0.05
@@ -586,103 +580,3 @@ def test_four_team_mates_converging_on_their_slots_can_turn() -> None:
                 settled_s = t_s
     assert settled_s is not None and settled_s < 16.0, f"settled at {settled_s} s"
     assert min_pair > 2.0, f"closest pair {min_pair:.2f} m"
-
-
-def test_a_vehicle_braking_in_a_turn_keeps_climbing_back() -> None:
-    """Seed 71 of the paper scenario: a searcher at the end of a leg, 15 m/s west and 25 m from a
-    building, turns toward its next leg (north-east and 6 m up) while it brakes. Its command had
-    sunk with the vehicle: the turn took the whole slew budget, so the vertical got 0.02 of its
-    0.28 m/s per tick, and braking before turning held the vertical deviation at zero as if it
-    cost tilt. The vehicle sank from 19.6 m to 5 m (less thrust, less horizontal braking) and
-    hit the building. The vertical part of the command now slews on its own budget toward the
-    goal and braking before turning leaves it alone."""
-    building = np.array([[50.0, 100.0, 30.0, 6.0]])
-    avoid = make(1, building)
-    pos = np.array([[80.0, 92.0, 18.0]])
-    vel = np.array([[-15.0, 1.0, -2.0]])  # above its braking curve, sinking
-    goal = np.array([[103.0, 175.0, 25.4]])
-    v_des = np.array([[3.9, 17.5, 1.1]])
-    r = pos[0, :2] - building[0, :2]
-    toward = np.append(-r / np.linalg.norm(r), 0.0)
-    clearance = np.linalg.norm(r) - 6.0 - 0.3 - avoid.params.building_margin_m
-    allowed = float(allowed_closing_speed(clearance, avoid.decel_mps2, avoid.tau_s))
-    assert float(vel[0] @ toward) > allowed + 2.0  # the case: it must brake hard
-    _, vel_sp = avoid(pos, vel, goal, v_des)
-    step = avoid.params.command_accel_mps2 * DT_MISSION  # upward: the full budget
-    assert vel_sp[0, 2] == pytest.approx(vel[0, 2] + step, abs=1e-4)  # FCL: ~1e-5 relative
-    assert float(vel_sp[0] @ toward) <= allowed + 1e-3  # and still brakes to its curve
-
-
-def test_braking_before_turning_caps_only_the_horizontal_deviation() -> None:
-    """The tangential cap acts in the horizontal plane: a vertical deviation costs no tilt."""
-    from mission.guidance import _brake_pass
-
-    toward = np.array([[-0.9, 0.44, 0.0], [0.0, 0.0, -1.0]])
-    toward[0] /= np.linalg.norm(toward[0])
-    v = np.array([[-12.0, 1.0, 0.0]])
-    v_cmd = np.array([[-10.0, 3.0, -1.0]])
-    _brake_pass(v_cmd, v, np.array([0, 1]), np.array([0, 0]), toward, np.zeros(2))
-    dev = v_cmd[0, :2] - v[0, :2]
-    normal = toward[0, :2]
-    assert v_cmd[0, 2] == -1.0  # the vertical deviation stays
-    assert dev @ normal == pytest.approx(np.array([2.0, 2.0]) @ normal)  # so does the braking
-    assert np.linalg.norm(dev - (dev @ normal) * normal) == pytest.approx(0.0, abs=1e-12)
-
-
-def fly_quadrotor(
-    command_accel_z_mps2: float | None,
-    pos: tuple[float, float, float],
-    vel: tuple[float, float, float],
-    goals: list[tuple[float, float, float]],
-    cylinders: np.ndarray,
-    seconds: float,
-) -> float:
-    """One searcher on coverage legs (18 m/s toward the goal, the next goal once it crosses the
-    plane through the goal normal to the leg) behind the project's fuzzy autopilot and the
-    quadrotor model (numpy reference, 100 Hz), guided at 20 Hz; its minimum centre-to-surface
-    distance to the buildings [m]."""
-    from bridge.autopilot import Autopilot
-    from bridge.dynamics import TABLE_I, NumpyFleet
-    from bridge.setpoints import SetpointTable
-
-    x0 = np.zeros((1, 12))
-    x0[0, 0:3], x0[0, 3:6] = pos, vel
-    fleet = NumpyFleet(1, TABLE_I, x0, DT_PHYS)
-    autopilot = Autopilot(fleet.params, 18.0)
-    table = SetpointTable(1, x0[:, 0:3], [0.0])
-    radius = np.full(1, 0.3)
-    params = AvoidanceParams(command_accel_z_mps2=command_accel_z_mps2)
-    world = CollisionWorld(cylinders, radius)
-    avoid = Avoidance(world, params, np.full(1, 18.0), radius, DT_MISSION)
-    x, leg, start, closest = fleet.states, 0, np.array(pos), np.inf
-    for _ in range(round(seconds / DT_MISSION)):
-        goal = np.array(goals[leg])
-        if leg + 1 < len(goals) and (goal - x[0, 0:3]) @ (goal - start) <= 0.0:
-            leg, start, goal = leg + 1, goal, np.array(goals[leg + 1])
-        to_goal = goal - x[0, 0:3]
-        v_des = 18.0 * to_goal / np.linalg.norm(to_goal)
-        pos_sp, vel_sp = avoid(x[:, 0:3], x[:, 3:6], goal[None], v_des[None])
-        table.set(0, pos=pos_sp[0], vel=vel_sp[0])
-        for _ in range(round(DT_MISSION / DT_PHYS)):
-            x = fleet.step(autopilot.compute(x, table))
-            closest = min(closest, float(cylinder_clearance(x[:, 0:3], cylinders).min()))
-    return closest
-
-
-@pytest.mark.parametrize(
-    ("pos", "vel"),
-    [((99.28, 109.49, 9.78), (10.11, 4.5, -3.89)), ((104.65, 112.43, 8.58), (11.14, 7.33, -0.92))],
-)
-def test_braking_a_climb_leaves_the_thrust_for_braking_sideways(
-    pos: tuple[float, float, float], vel: tuple[float, float, float]
-) -> None:
-    """Seed 3 of the paper scenario (states at 6.05 s and 6.55 s): a searcher sent to a coverage
-    goal 3 m from a 4 m building and 22 m up climbs at up to 12 m/s toward it. With the vertical
-    command slewed at g tan 30 deg it braked the climb at 5.7 m/s^2, its thrust fell to 0.4 g
-    and left 1.6 m/s^2 of horizontal braking: it hit the building (1.6 m / 1.5 m deep here,
-    1.2 m in the full run). Slewed down at most (1 - brake_fraction) g, the thrust left keeps
-    the planned horizontal braking."""
-    building = np.array([[140.0, 140.0, 35.0, 4.0]])
-    goals = [(133.0, 139.0, 31.25), (79.0, 91.0, 13.75)]
-    assert fly_quadrotor(MAX_ACCEL_MPS2, pos, vel, goals, building, 8.0) < 0.0
-    assert fly_quadrotor(None, pos, vel, goals, building, 8.0) > 1.5

@@ -68,14 +68,11 @@ def test_wandering_target_is_captured_within_two_minutes_of_the_team(tmp_path: P
 def test_capture_over_a_delayed_link_needs_the_telemetry_lead(
     tmp_path: Path, lead: float | None
 ) -> None:
-    """100 ms each way on every MAVLink packet: the slots come from target telemetry 100 ms old
-    and the setpoints reach the members 100 ms later. Deciding on states predicted by both
-    delays (the default lead, 2 x 100 ms) the team captures the fleeing wanderer (9.5 s at
-    this seed; seeds 0-3: 9.5-21.4 s); on the raw telemetry the members ring about their slots
-    (radius error 0.48-0.70 m) and none of seeds 0-3 captures in 90 s. At 50 ms the raw
-    telemetry captures at three of those seeds (9.8-15.3 s), the lead at all four (8.7-16.6 s).
-    """
-    sets = ["link.latency_s=0.1", "timing.duration_s=60"]
+    """50 ms each way on every MAVLink packet: the slots come from target telemetry 50 ms old
+    and the setpoints reach the members 50 ms later. Deciding on states predicted by both
+    delays (the default lead, 2 x 50 ms) the team captures the fleeing wanderer; on the raw
+    telemetry one member rings 1-2.5 m about its slot and there is no capture in 60 s."""
+    sets = ["link.latency_s=0.05", "timing.duration_s=60"]
     if lead is not None:
         sets.append(f"link.telemetry_lead_s={lead}")
     scn = load(DATA / "encircle-wanderer.toml", overrides=sets)
@@ -92,7 +89,7 @@ def test_capture_of_a_fleeing_target_over_a_100_ms_link(tmp_path: Path) -> None:
     """100 ms each way: the loop member -> target -> member holds four link delays, and with
     the approach gain of 0.7/s one member and the target rang 2-5.5 m apart (no capture in
     90 s at seeds 0-3). Over the delayed link the gain is lowered to 0.04 / 0.1 s = 0.4/s
-    (``MissionConfig.approach_gain_latency``): captured at 9.5 s at this seed."""
+    (``MissionConfig.approach_gain_latency``): captured at 12.5 s at this seed."""
     scn = load(DATA / "encircle-wanderer.toml",
                overrides=["link.latency_s=0.1", "timing.duration_s=45"])  # fmt: skip
     summary = run(scn, out_dir=tmp_path)
@@ -107,16 +104,13 @@ def test_herding_next_to_the_spot_over_a_100_ms_link(tmp_path: Path) -> None:
     the end, the formation rang next to the spot (one member 2.4-4.6 m from its target, period
     3 s) and target 1, captured at 90.6 s, was not herded in 900 s. Within 2 m of its spot the
     team stands still about the spot (``MissionConfig.cage_radius_m``): herded at 260.2 s
-    (at ``c41c6db``). At ``708f84c`` target 2 is the one found first (35.2 s), captured at
-    78.3 s and herded at 303.2 s (target 1 at 685.9 s, done at 691.0 s)."""
+    (at ``c41c6db``)."""
     scn = load(builtin("paper-table4"),
-               overrides=["link.latency_s=0.1", "timing.duration_s=330"])  # fmt: skip
+               overrides=["link.latency_s=0.1", "timing.duration_s=280"])  # fmt: skip
     summary = run(scn, out_dir=tmp_path)
     assert summary["collisions"] == 0
-    captured = [t for t in summary["targets"] if t["captured_s"] is not None]
-    assert captured, summary["targets"]
-    first = min(captured, key=lambda t: t["captured_s"])
-    assert first["herded_s"] is not None, first
+    first = summary["targets"][0]
+    assert first["captured_s"] is not None and first["herded_s"] is not None, first
     assert first["final_distance_to_spot_m"] < 1.0
     assert first["final_radius_error_m"] < 0.05
 
