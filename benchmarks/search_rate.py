@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import chi2
 
+from mission.search import waypoint_density
 from mission.targets import TargetParams, flight_box
 from scenarios.loader import load
 from scenarios.runner import arena_bounds
@@ -106,28 +107,22 @@ def model_rate(
     """``k`` of the model from one run's free searchers (``busy`` by vehicle name, from
     :func:`busy_intervals`): (k [1/s], <rho |v|> [m/s], <|v|> [m/s], samples)."""
     lo, hi = box
-    rv, sp = [], []
+    pos, speed = [], []
     with open(run_dir / "timeseries.csv", newline="") as fh:
         for k, row in enumerate(csv.DictReader(fh)):
             if k % stride or row["role"] != "searcher":
                 continue
-            t = float(row["t_s"])
-            if _busy(busy.get(row["vehicle"], []), t):
+            if _busy(busy.get(row["vehicle"], []), float(row["t_s"])):
                 continue
-            p = np.array([float(row["x"]), float(row["y"]), float(row["z"])])
-            v = math.sqrt(sum(float(row[c]) ** 2 for c in ("vx", "vy", "vz")))
-            u = (p - lo) / (hi - lo)
-            rho = float(np.prod(np.clip(6.0 * u * (1.0 - u), 0.0, None)))
-            rv.append(rho * v)
-            sp.append(v)
-    vol = float(np.prod(hi - lo))
-    mean_rv = float(np.mean(rv)) if rv else 0.0
-    return (
-        math.pi * radius_m**2 * mean_rv / vol,
-        mean_rv,
-        float(np.mean(sp)) if sp else 0.0,
-        len(rv),
-    )
+            pos.append((float(row["x"]), float(row["y"]), float(row["z"])))
+            speed.append(math.sqrt(sum(float(row[c]) ** 2 for c in ("vx", "vy", "vz"))))
+    if not pos:
+        return 0.0, 0.0, 0.0, 0
+    rho = np.prod(waypoint_density((np.array(pos) - lo) / (hi - lo)), axis=1)
+    v = np.array(speed)
+    mean_rv = float(np.mean(rho * v))
+    k = math.pi * radius_m**2 * mean_rv / float(np.prod(hi - lo))
+    return k, mean_rv, float(v.mean()), int(v.size)
 
 
 def main(argv: list[str] | None = None) -> int:
