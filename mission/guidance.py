@@ -188,6 +188,15 @@ class AvoidanceParams:
         reaching out tens of metres would stop a pursuer from closing on a target at all, and
         an influence grown with the closing speed kept formation members off their slots.
         None: ``rho0_m``.
+    brake_hold_share : float or None
+        Braking holds altitude ("safe", with ``brake_priority``): a vehicle braking against a
+        building or a wall with at least this share of its horizontal acceleration (the share
+        braking before turning computes) gets a command that does not descend (vertical
+        component >= 0). The tilt limit bounds the horizontal acceleration at
+        (g + a_z) tan 30 deg: a command below the measured vertical speed cuts the thrust and
+        with it the braking (seed 71 of the paper scenario: pair rows pushed a searcher's
+        command down a few cm/s per tick while it braked toward a building, it sank from 19.6 m
+        to 5 m, braked at 2.4 m/s^2 against the 3.96 planned and hit the building). None: off.
     """
 
     k_att: float = 1.0
@@ -215,6 +224,7 @@ class AvoidanceParams:
     target_standoff_m: float | None = 1.5
     target_pass_miss_m: float | None = 2.0
     target_rho0_m: float | None = None
+    brake_hold_share: float | None = 0.5
 
     def __post_init__(self) -> None:
         if self.mode not in ("paper", "safe"):
@@ -229,6 +239,8 @@ class AvoidanceParams:
             raise ValueError("repulsion_speed_fraction: expected a non-negative value or None")
         if self.target_standoff_m is not None and self.target_standoff_m <= 0:
             raise ValueError("target_standoff_m: expected a positive distance or None")
+        if self.brake_hold_share is not None and not 0.0 <= self.brake_hold_share <= 1.0:
+            raise ValueError("brake_hold_share: expected a share in [0, 1] or None")
         if self.target_rho0_m is not None and self.target_rho0_m <= 0:
             raise ValueError("target_rho0_m: expected a positive distance or None")
 
@@ -545,6 +557,14 @@ class Avoidance:
                 share = np.clip(share * np.linalg.norm(toward[:, :2], axis=1), 0.0, 1.0)
                 ratio = np.sqrt(1.0 - share**2) / np.maximum(share, 1e-9)
                 _brake_pass(v_cmd, v, live, veh, toward, ratio, prm.brake_free_deviation_mps)
+                if prm.brake_hold_share is not None:
+                    # Braking holds altitude: the horizontal acceleration at the tilt limit is
+                    # (g + a_z) tan 30 deg, so a vehicle braking hard for a building or a wall
+                    # gets no descending command (a pair row may still push it down below).
+                    fixed_rows = live[veh[live] == other[live]]
+                    hard = fixed_rows[share[fixed_rows] >= prm.brake_hold_share]
+                    hold = np.unique(veh[hard])
+                    v_cmd[hold, 2] = np.maximum(v_cmd[hold, 2], 0.0)
             # Pure projections until none moves a command (at most final_passes), then one pass
             # over the fixed obstacles alone (buildings, ground, walls: the rows whose "other"
             # is the vehicle itself), so that they hold whatever a pair row did: a UAV between

@@ -580,3 +580,99 @@ def test_four_team_mates_converging_on_their_slots_can_turn() -> None:
                 settled_s = t_s
     assert settled_s is not None and settled_s < 16.0, f"settled at {settled_s} s"
     assert min_pair > 2.0, f"closest pair {min_pair:.2f} m"
+
+
+def test_braking_hard_for_a_building_holds_altitude() -> None:
+    """A searcher at 15 m/s, 25 m from a building and sinking at 2 m/s, wants to go down to a
+    goal behind it. It must brake at most of its tilt, and the tilt limit gives (g + a_z) tan
+    30 deg of horizontal acceleration: braking, its command does not descend (seed 71 of the
+    paper scenario sank from 19.6 m to 5 m while braking and hit the building). Off, the
+    command keeps the measured sink (braking before turning leaves no room for more)."""
+    building = np.array([[50.0, 100.0, 30.0, 6.0]])
+    pos = np.array([[80.0, 92.0, 18.0]])
+    vel = np.array([[-15.0, 1.0, -2.0]])
+    goal = np.array([[40.0, 100.0, 3.0]])
+    v_des = 18.0 * (goal - pos) / np.linalg.norm(goal - pos)
+    r = pos[0, :2] - building[0, :2]
+    toward = np.append(-r / np.linalg.norm(r), 0.0)
+    on = make(1, building)
+    clearance = np.linalg.norm(r) - 6.0 - 0.3 - on.params.building_margin_m
+    allowed = float(allowed_closing_speed(clearance, on.decel_mps2, on.tau_s))
+    assert float(vel[0] @ toward) > allowed + 2.0  # the case: it must brake hard
+    _, vel_on = on(pos, vel, goal, v_des)
+    assert vel_on[0, 2] == pytest.approx(0.0, abs=1e-12)
+    assert float(vel_on[0] @ toward) <= allowed + 1e-3  # and it still brakes to its curve
+    radius = np.full(1, 0.3)
+    off = Avoidance(
+        CollisionWorld(building, radius),
+        AvoidanceParams(brake_hold_share=None),
+        np.full(1, 18.0),
+        radius,
+        DT_MISSION,
+    )
+    _, vel_off = off(pos, vel, goal, v_des)
+    assert vel_off[0, 2] == pytest.approx(vel[0, 2], abs=1e-3)
+
+
+def test_a_descent_far_from_any_building_is_not_held() -> None:
+    """The same descent with the building 120 m away: nothing to brake for, the command
+    descends."""
+    building = np.array([[-40.0, 100.0, 30.0, 6.0]])
+    avoid = make(1, building)
+    pos = np.array([[80.0, 92.0, 18.0]])
+    vel = np.array([[-15.0, 1.0, -2.0]])
+    goal = np.array([[40.0, 100.0, 3.0]])
+    v_des = 18.0 * (goal - pos) / np.linalg.norm(goal - pos)
+    _, vel_sp = avoid(pos, vel, goal, v_des)
+    assert vel_sp[0, 2] < -2.0
+
+
+def fly_quadrotor(
+    params: AvoidanceParams,
+    pos: tuple[float, float, float],
+    vel: tuple[float, float, float],
+    goal: tuple[float, float, float],
+    cylinders: np.ndarray,
+    seconds: float,
+) -> float:
+    """One searcher sent at 18 m/s toward ``goal``, behind the project's fuzzy autopilot and the
+    quadrotor model (numpy reference, 100 Hz), guided at 20 Hz; its minimum centre-to-surface
+    distance to the buildings [m]."""
+    from bridge.autopilot import Autopilot
+    from bridge.dynamics import TABLE_I, NumpyFleet
+    from bridge.setpoints import SetpointTable
+
+    x0 = np.zeros((1, 12))
+    x0[0, 0:3], x0[0, 3:6] = pos, vel
+    fleet = NumpyFleet(1, TABLE_I, x0, DT_PHYS)
+    autopilot = Autopilot(fleet.params, 18.0)
+    table = SetpointTable(1, x0[:, 0:3], [0.0])
+    radius = np.full(1, 0.3)
+    avoid = Avoidance(
+        CollisionWorld(cylinders, radius), params, np.full(1, 18.0), radius, DT_MISSION
+    )
+    target = np.array(goal, dtype=float)
+    x, closest = fleet.states, np.inf
+    for _ in range(round(seconds / DT_MISSION)):
+        to_goal = target - x[0, 0:3]
+        v_des = 18.0 * to_goal / max(float(np.linalg.norm(to_goal)), 1e-9)
+        pos_sp, vel_sp = avoid(x[:, 0:3], x[:, 3:6], target[None], v_des[None])
+        table.set(0, pos=pos_sp[0], vel=vel_sp[0])
+        for _ in range(round(DT_MISSION / DT_PHYS)):
+            x = fleet.step(autopilot.compute(x, table))
+            closest = min(closest, float(cylinder_clearance(x[:, 0:3], cylinders).min()))
+    return closest
+
+
+def test_holding_altitude_keeps_the_thrust_for_braking() -> None:
+    """Through the fuzzy autopilot and the quadrotor model: a searcher at 18 m/s heading
+    straight for a building 44 m ahead (past its planned braking curve: it must brake at
+    nearly the full tilt), sinking at 2 m/s, with its goal behind the building and 17 m lower.
+    Descending as its goal asks, its thrust drops and with it the horizontal braking: it hits
+    the building. Braking holds altitude: it stops clear."""
+    building = np.array([[50.0, 100.0, 30.0, 6.0]])
+    start, vel, goal = (90.0, 100.0, 19.6), (-18.0, 0.0, -2.0), (30.0, 100.0, 3.0)
+    off = fly_quadrotor(AvoidanceParams(brake_hold_share=None), start, vel, goal, building, 10.0)
+    on = fly_quadrotor(AvoidanceParams(), start, vel, goal, building, 10.0)
+    assert off < 0.0
+    assert on > 1.0
