@@ -38,9 +38,8 @@ import numpy as np
 from scipy.stats import chi2
 
 from mission.search import waypoint_density
-from mission.targets import TargetParams, flight_box
 from scenarios.loader import load
-from scenarios.runner import arena_bounds
+from scenarios.runner import given_spots, mission_config
 
 BUSY = ("detected", "assigned")
 FREE = ("released", "lost_target", "yielded")
@@ -153,10 +152,7 @@ def main(argv: list[str] | None = None) -> int:
             acc[0] += expo
             acc[1] += det
         if done <= args.model_runs:
-            # The targets' flight box as the mission builds it (wall margin rho* + 2 m, the
-            # MissionConfig default; altitude band of TargetParams).
-            a_lo, a_hi = arena_bounds(sc)
-            box = flight_box(a_lo, a_hi, TargetParams(margin_m=sc.mission.rho_star_m + 2.0))
+            box = mission_config(sc, given_spots(sc)).target_flight_box()
             busy = {sc.vehicles[i].id: iv for i, iv in busy_intervals(events).items()}
             models.append(model_rate(d, busy, box, sc.mission.detection_radius_m))
     print(f"finished runs: {done}")

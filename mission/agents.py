@@ -323,6 +323,22 @@ class MissionConfig:
             return float(self.target_margin_m)
         return float(self.rho_star_m + 2.0)
 
+    def target_flight_box(self) -> tuple[FloatArray, FloatArray]:
+        """The box the targets fly in, lower and upper corner, each shape (3,) (ENU) [m]: the
+        arena less :meth:`target_margin` at the walls and the ceiling, within the targets'
+        altitude band, at least ``ground_clearance_m`` above the floor. The search covers it and
+        every target estimate is clipped to it."""
+        lo_arena = check_shape("arena_min_enu_m", self.arena_min_enu_m, (3,))
+        hi_arena = check_shape("arena_max_enu_m", self.arena_max_enu_m, (3,))
+        params = TargetParams(
+            alt_min_m=self.target_alt_min_m,
+            alt_max_m=self.target_alt_max_m,
+            margin_m=self.target_margin(),
+        )
+        lo, hi = flight_box(lo_arena, hi_arena, params)
+        lo[2] = max(lo[2], lo_arena[2] + self.ground_clearance_m)
+        return lo, np.maximum(hi, lo)
+
     @property
     def weights(self) -> CostWeights:
         """The cost weights as one record."""
@@ -609,17 +625,10 @@ class Mission:
         return lo.copy(), hi.copy()
 
     def _flight_box(self) -> tuple[FloatArray, FloatArray]:
-        """The targets' flight box, computed once and shared (read only: every estimate is
-        clipped to it, each tick)."""
+        """:meth:`MissionConfig.target_flight_box`, computed once and shared (read only: every
+        estimate is clipped to it, each tick)."""
         if self._box is None:
-            params = TargetParams(
-                alt_min_m=self.cfg.target_alt_min_m,
-                alt_max_m=self.cfg.target_alt_max_m,
-                margin_m=self.cfg.target_margin(),
-            )
-            lo, hi = flight_box(self._lo, self._hi, params)
-            lo[2] = max(lo[2], self._lo[2] + self.cfg.ground_clearance_m)
-            self._box = (lo, np.maximum(hi, lo))
+            self._box = self.cfg.target_flight_box()
         return self._box
 
     def _waypoint_box(self) -> tuple[FloatArray, FloatArray]:

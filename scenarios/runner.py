@@ -23,7 +23,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
@@ -31,6 +31,9 @@ from mission.fleet import FloatArray, predict_states
 from scenarios.loader import ScenarioError, dump, load, resolve_signing_key, with_overrides
 from scenarios.results import RunWriter
 from scenarios.schema import Scenario
+
+if TYPE_CHECKING:
+    from mission.agents import MissionConfig
 
 ProgressFn = Callable[[float, float, int, int], None]
 
@@ -109,10 +112,52 @@ class _Parts:
     writer: RunWriter | None = None
 
 
+def mission_config(scn: Scenario, spots: FloatArray) -> MissionConfig:
+    """The :class:`mission.agents.MissionConfig` of a scenario (``spots``: :func:`given_spots`)."""
+    from mission.agents import MissionConfig
+
+    m = scn.mission
+    lo, hi = arena_bounds(scn)
+    radii = scn.body_radii_m()
+    vmax = scn.max_speeds_mps()
+    return MissionConfig(
+        roles=tuple(v.role for v in scn.vehicles),
+        names=tuple(scn.ids),
+        max_speed_mps=vmax,
+        body_radius_m=radii,
+        arena_min_enu_m=lo,
+        arena_max_enu_m=hi,
+        spots_enu_m=spots,
+        obstacles_m=cylinders(scn),
+        endpoint_enu_m=np.array(m.endpoint_enu_m, dtype=np.float64),
+        rho_star_m=m.rho_star_m,
+        detection_radius_m=m.detection_radius_m,
+        comm_range_m=m.comm_range_m,
+        radio_latency_s=m.radio_latency_s,
+        # One way: half the delay both ways the scenario declares (its telemetry lead).
+        link_latency_s=0.5 * scn.link.lead_s(),
+        radio_loss=m.radio_loss,
+        k1=m.k1,
+        k2=m.k2,
+        k3=m.k3,
+        k4=m.k4,
+        k5=m.k5,
+        gamma=m.gamma,
+        epsilon=m.epsilon,
+        capture_tolerance_m=m.capture_tolerance_m,
+        capture_hold_s=m.capture_hold_s,
+        search=m.search,
+        target_sensing_range_m=m.target_sensing_range_m,
+        target_flee_speed_mps=m.target_flee_speed_mps,
+        target_wander_speed_mps=m.target_wander_speed_mps,
+        dt_s=scn.mission_period_s,
+    )
+
+
 def _mission_and_metrics(
     scn: Scenario, rng: np.random.Generator, spots: FloatArray
 ) -> tuple[Any, Any, Any]:
-    from mission.agents import Mission, MissionConfig
+    from mission.agents import Mission
     from mission.collision import CollisionWorld
     from mission.guidance import Avoidance, AvoidanceParams
     from mission.metrics import MetricsRecorder
@@ -141,38 +186,7 @@ def _mission_and_metrics(
         cooperative=np.array([v.role == "searcher" for v in scn.vehicles]),
         bounds_enu_m=(lo, hi),
     )
-    cfg = MissionConfig(
-        roles=tuple(v.role for v in scn.vehicles),
-        names=tuple(scn.ids),
-        max_speed_mps=vmax,
-        body_radius_m=radii,
-        arena_min_enu_m=lo,
-        arena_max_enu_m=hi,
-        spots_enu_m=spots,
-        obstacles_m=cyl,
-        endpoint_enu_m=np.array(m.endpoint_enu_m, dtype=np.float64),
-        rho_star_m=m.rho_star_m,
-        detection_radius_m=m.detection_radius_m,
-        comm_range_m=m.comm_range_m,
-        radio_latency_s=m.radio_latency_s,
-        # One way: half the delay both ways the scenario declares (its telemetry lead).
-        link_latency_s=0.5 * scn.link.lead_s(),
-        radio_loss=m.radio_loss,
-        k1=m.k1,
-        k2=m.k2,
-        k3=m.k3,
-        k4=m.k4,
-        k5=m.k5,
-        gamma=m.gamma,
-        epsilon=m.epsilon,
-        capture_tolerance_m=m.capture_tolerance_m,
-        capture_hold_s=m.capture_hold_s,
-        search=m.search,
-        target_sensing_range_m=m.target_sensing_range_m,
-        target_flee_speed_mps=m.target_flee_speed_mps,
-        target_wander_speed_mps=m.target_wander_speed_mps,
-        dt_s=scn.mission_period_s,
-    )
+    cfg = mission_config(scn, spots)
     mission = Mission(cfg, rng, avoid=avoid)
     metrics = MetricsRecorder(
         roles=[v.role for v in scn.vehicles],

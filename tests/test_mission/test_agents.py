@@ -656,3 +656,18 @@ def test_only_the_team_may_pass_a_target_it_serves():
     assert not avoid.may_pass[4, 5]
     assert avoid.may_pass[[0, 1, 2, 3], 5].all()
     assert avoid.may_pass[:, 6].all()
+
+
+def test_target_flight_box_is_the_arena_less_the_formation_margin_within_the_band():
+    """rho* + 2 m from the walls and the ceiling, the targets' altitude band, at least the
+    ground clearance above the floor; the mission's own box is the same one."""
+    cfg, _ = make([(0.0, 0.0, 10.0)], [(50.0, 50.0, 10.0)], rho_star_m=3.0)
+    lo, hi = cfg.target_flight_box()
+    assert lo[:2] == pytest.approx(LO[:2] + 5.0) and hi[:2] == pytest.approx(HI[:2] - 5.0)
+    assert lo[2] == pytest.approx(max(cfg.target_alt_min_m, LO[2] + cfg.ground_clearance_m))
+    assert hi[2] == pytest.approx(min(cfg.target_alt_max_m, HI[2] - 5.0))
+    low, _ = make([(0.0, 0.0, 10.0)], [(50.0, 50.0, 10.0)], target_alt_min_m=0.0)
+    assert low.target_flight_box()[0][2] == pytest.approx(LO[2] + low.ground_clearance_m)
+    m = Mission(cfg, np.random.default_rng(0))
+    m_lo, m_hi = m._flight_box()
+    assert np.array_equal(m_lo, lo) and np.array_equal(m_hi, hi)
