@@ -104,13 +104,17 @@ def test_herding_next_to_the_spot_over_a_100_ms_link(tmp_path: Path) -> None:
     the end, the formation rang next to the spot (one member 2.4-4.6 m from its target, period
     3 s) and target 1, captured at 90.6 s, was not herded in 900 s. Within 2 m of its spot the
     team stands still about the spot (``MissionConfig.cage_radius_m``): herded at 260.2 s
-    (at ``c41c6db``)."""
+    (at ``c41c6db``). Since braking holds altitude (``AvoidanceParams.brake_hold_share``) the
+    search takes another course: target 2 is found first (29.9 s), captured at 62.6 s and
+    herded at 295.4 s."""
     scn = load(builtin("paper-table4"),
-               overrides=["link.latency_s=0.1", "timing.duration_s=280"])  # fmt: skip
+               overrides=["link.latency_s=0.1", "timing.duration_s=310"])  # fmt: skip
     summary = run(scn, out_dir=tmp_path)
     assert summary["collisions"] == 0
-    first = summary["targets"][0]
-    assert first["captured_s"] is not None and first["herded_s"] is not None, first
+    captured = [t for t in summary["targets"] if t["captured_s"] is not None]
+    assert captured, summary["targets"]
+    first = min(captured, key=lambda t: t["captured_s"])
+    assert first["herded_s"] is not None, first
     assert first["final_distance_to_spot_m"] < 1.0
     assert first["final_radius_error_m"] < 0.05
 
