@@ -48,10 +48,19 @@ def fly(
     return np.array(traj), np.asarray(min_pair), min_bld
 
 
-def make(n: int, cylinders: np.ndarray, mode: str = "safe", **kw: object) -> Avoidance:
+def make(
+    n: int,
+    cylinders: np.ndarray,
+    mode: str = "safe",
+    params: AvoidanceParams | None = None,
+    **kw: object,
+) -> Avoidance:
+    """Avoidance for n UAVs (0.3 m, 18 m/s) at the mission period; ``params`` overrides
+    ``mode``."""
     radius = np.full(n, 0.3)
     world = CollisionWorld(cylinders, radius)
-    return Avoidance(world, AvoidanceParams(mode=mode), np.full(n, 18.0), radius, DT_MISSION, **kw)  # type: ignore[arg-type]
+    prm = AvoidanceParams(mode=mode) if params is None else params  # type: ignore[arg-type]
+    return Avoidance(world, prm, np.full(n, 18.0), radius, DT_MISSION, **kw)  # type: ignore[arg-type]
 
 
 BUILDING = np.array([[60.0, 0.0, 10.0, 3.0]])  # 20 m tall, 3 m radius
@@ -540,7 +549,7 @@ def test_a_building_constraint_holds_against_a_team_mate_pushing_towards_it() ->
     _, vel_sp = avoid(pos, vel, goal, v_des)
     r = pos[0, :2] - cyl[0, :2]
     toward = np.append(-r / np.linalg.norm(r), 0.0)
-    clearance = np.linalg.norm(r) - 6.0 - 0.3 - avoid.params.building_margin_m
+    clearance = float(np.linalg.norm(r)) - 6.0 - 0.3 - avoid.params.building_margin_m
     allowed = float(allowed_closing_speed(clearance, avoid.decel_mps2, avoid.tau_s))
     assert 0.4 < allowed < 0.7  # the case: close to the wall, little closing speed allowed
     assert float(vel_sp[0] @ toward) <= allowed + 1e-3  # FCL distances: ~1e-5 relative
@@ -596,20 +605,13 @@ def test_braking_hard_for_a_building_holds_altitude() -> None:
     r = pos[0, :2] - building[0, :2]
     toward = np.append(-r / np.linalg.norm(r), 0.0)
     on = make(1, building)
-    clearance = np.linalg.norm(r) - 6.0 - 0.3 - on.params.building_margin_m
+    clearance = float(np.linalg.norm(r)) - 6.0 - 0.3 - on.params.building_margin_m
     allowed = float(allowed_closing_speed(clearance, on.decel_mps2, on.tau_s))
     assert float(vel[0] @ toward) > allowed + 2.0  # the case: it must brake hard
     _, vel_on = on(pos, vel, goal, v_des)
     assert vel_on[0, 2] == pytest.approx(0.0, abs=1e-12)
     assert float(vel_on[0] @ toward) <= allowed + 1e-3  # and it still brakes to its curve
-    radius = np.full(1, 0.3)
-    off = Avoidance(
-        CollisionWorld(building, radius),
-        AvoidanceParams(brake_hold_share=None),
-        np.full(1, 18.0),
-        radius,
-        DT_MISSION,
-    )
+    off = make(1, building, params=AvoidanceParams(brake_hold_share=None))
     _, vel_off = off(pos, vel, goal, v_des)
     assert vel_off[0, 2] == pytest.approx(vel[0, 2], abs=1e-3)
 
@@ -647,10 +649,7 @@ def fly_quadrotor(
     fleet = NumpyFleet(1, TABLE_I, x0, DT_PHYS)
     autopilot = Autopilot(fleet.params, 18.0)
     table = SetpointTable(1, x0[:, 0:3], [0.0])
-    radius = np.full(1, 0.3)
-    avoid = Avoidance(
-        CollisionWorld(cylinders, radius), params, np.full(1, 18.0), radius, DT_MISSION
-    )
+    avoid = make(1, cylinders, params=params)
     target = np.array(goal, dtype=float)
     x, closest = fleet.states, np.inf
     for _ in range(round(seconds / DT_MISSION)):
