@@ -53,9 +53,11 @@ vehicle's centre), rho0 = 1.2 m fixed, k_rep = 30, n = 2, unsaturated distance f
   deviation from the measured velocity that is tangential to an obstacle is capped at
   sqrt(1 - s^2)/s times its braking part, s = a_req/a_max the share of the acceleration the
   measured closing speed needs (a_req = w^2 / (2 (rho - w tau))); a tilt-limited autopilot
-  then spends its tilt on braking, not on turning. Pure projections follow (at most
-  ``final_passes``, until nothing moves), then one over the fixed obstacles alone: buildings,
-  ground and walls hold even where a pair constraint pushes the other way.
+  then spends its tilt on braking, not on turning. A vehicle braking for a building or a wall
+  with at least ``brake_hold_share`` of its horizontal acceleration gets no descending command:
+  at the tilt limit the horizontal acceleration is (g + a_z) tan 30 deg. Pure projections
+  follow (at most ``final_passes``, until nothing moves), then one over the fixed obstacles
+  alone: buildings, ground and walls hold even where a pair constraint pushes the other way.
 - A vehicle is under avoidance (lead-time setpoint on the braked command) as soon as its
   goal-seeking command before the slew limit would break a braking bound: given its raw goal, an
   autopilot accelerates at full tilt while the slew-limited command, close to the measured
