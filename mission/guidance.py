@@ -522,6 +522,8 @@ class Avoidance:
                 can_bind[mx[passing]] = False
             live = np.flatnonzero(can_bind)
             live = live[np.argsort(veh[live], kind="stable")]
+            # The fixed obstacles' rows (buildings, ground, walls: "other" is the vehicle itself).
+            fixed = live[veh[live] == other[live]]
             # A vehicle whose goal-seeking command before the slew limit breaks a braking bound
             # is under avoidance even if its slewed command does not (yet): sent its raw goal,
             # the autopilot would accelerate toward the obstacle at full tilt (position error
@@ -563,8 +565,7 @@ class Avoidance:
                     # Braking holds altitude: the horizontal acceleration at the tilt limit is
                     # (g + a_z) tan 30 deg, so a vehicle braking hard for a building or a wall
                     # gets no descending command (a pair row may still push it down below).
-                    fixed_rows = live[veh[live] == other[live]]
-                    hard = fixed_rows[share[fixed_rows] >= prm.brake_hold_share]
+                    hard = fixed[share[fixed] >= prm.brake_hold_share]
                     hold = np.unique(veh[hard])
                     v_cmd[hold, 2] = np.maximum(v_cmd[hold, 2], 0.0)
             # Pure projections until none moves a command (at most final_passes), then one pass
@@ -576,7 +577,6 @@ class Avoidance:
             for _ in range(prm.final_passes):
                 if not _project_pass(v_cmd, live, veh, toward, bound, away, binding):
                     break
-            fixed = live[veh[live] == other[live]]
             _project_pass(v_cmd, fixed, veh, toward, bound, away, binding)
             v_cmd = _clip_speed(v_cmd, self.max_speed_mps)
 
